@@ -5,7 +5,7 @@ set -euo pipefail
 cd "$(dirname "$0")"
 
 # Off-screen rendering needs Mesa's OSMesa and EGL (llvmpipe on CPU, the driver's EGL on GPU).
-apt_pkgs=(libosmesa6 libegl1 libegl-mesa0 libgl1-mesa-dri libglfw3)
+apt_pkgs=(libosmesa6 libegl1 libegl-mesa0 libgl1-mesa-dri)
 missing=()
 for p in "${apt_pkgs[@]}"; do
     dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")

@@ -1,0 +1,196 @@
+"""robosuite tasks for iris-vision: construction, robomimic `env_args`, states and upright frames.
+
+The robosuite environment is built without its own renderer: frames come from a `SceneRenderer`
+mirrored from the physics, the same path that renders datasets, so a live frame and a replayed
+frame of one state agree.
+"""
+
+from __future__ import annotations
+
+import copy
+import inspect
+import json
+import logging
+from typing import Any
+
+import numpy as np
+
+from iris_vision.render.renderer import RenderSpec, SceneRenderer
+
+TASKS = {"lift": "Lift", "can": "PickPlaceCan"}
+ROBOSUITE_ENV_TYPE = 1  # robomimic's EnvType.ROBOSUITE_TYPE
+CONTROL_FREQ = 20
+
+log = logging.getLogger(__name__)
+
+
+def make_env_args(
+    task: str = "lift",
+    robot: str = "Panda",
+    camera: str = "frontview",
+    size: int = 128,
+    control_freq: int = CONTROL_FREQ,
+) -> dict[str, Any]:
+    """robomimic-style env_args for a task: enough to rebuild the environment from a dataset alone."""
+    if task not in TASKS:
+        raise ValueError(f"unknown task {task!r}; choose one of {sorted(TASKS)}")
+    from robosuite.controllers import load_composite_controller_config
+
+    return {
+        "env_name": TASKS[task],
+        "type": ROBOSUITE_ENV_TYPE,
+        "env_kwargs": {
+            "robots": [robot],
+            "controller_configs": load_composite_controller_config(controller="BASIC", robot=robot),
+            "control_freq": control_freq,
+            "reward_shaping": False,
+            "ignore_done": True,
+            "hard_reset": False,
+            "has_renderer": False,
+            "has_offscreen_renderer": False,
+            "use_object_obs": True,
+            "use_camera_obs": False,
+            "camera_names": [camera],
+            "camera_heights": size,
+            "camera_widths": size,
+        },
+    }
+
+
+def env_args_to_json(env_args: dict) -> str:
+    return json.dumps(env_args, sort_keys=True)
+
+
+def env_args_from_json(text: str) -> dict:
+    env_args = json.loads(text)
+    if not isinstance(env_args, dict) or "env_name" not in env_args:
+        raise ValueError("env_args must be a JSON object with at least 'env_name'")
+    env_args.setdefault("type", ROBOSUITE_ENV_TYPE)
+    env_args.setdefault("env_kwargs", {})
+    return env_args
+
+
+def _robosuite_kwargs(env_args: dict) -> dict:
+    """env_kwargs as robosuite 1.5 accepts them, whatever robosuite version wrote the file.
+
+    We never let robosuite render (our renderer does), never reset hard, and convert robomimic
+    1.4-era part-controller configs to 1.5 composite configs.
+    """
+    import robosuite
+    from robosuite.controllers.composite.composite_controller_factory import refactor_composite_controller_config
+
+    kwargs = copy.deepcopy(env_args.get("env_kwargs", {}))
+    robots = kwargs.get("robots", ["Panda"])
+    robots = [robots] if isinstance(robots, str) else list(robots)
+    kwargs["robots"] = robots
+    ctrl = kwargs.get("controller_configs")
+    if ctrl is None:
+        from robosuite.controllers import load_composite_controller_config
+
+        ctrl = load_composite_controller_config(controller="BASIC", robot=robots[0])
+    elif "body_parts" not in ctrl and "body_parts_controller_configs" not in ctrl:
+        ctrl = refactor_composite_controller_config(ctrl, robots[0], ["right"])
+    kwargs["controller_configs"] = ctrl
+    kwargs.update(
+        has_renderer=False,
+        has_offscreen_renderer=False,
+        use_camera_obs=False,
+        hard_reset=False,
+        ignore_done=True,
+    )
+    env_cls = robosuite.environments.base.REGISTERED_ENVS.get(env_args["env_name"])
+    if env_cls is None:
+        raise ValueError(f"env_args names env {env_args['env_name']!r}, which robosuite {robosuite.__version__} lacks")
+    accepted = set(inspect.signature(env_cls.__init__).parameters)
+    dropped = sorted(k for k in kwargs if k not in accepted)
+    if dropped:
+        log.warning("ignoring env_kwargs robosuite %s does not accept: %s", robosuite.__version__, dropped)
+    return {k: v for k, v in kwargs.items() if k in accepted}
+
+
+class RobosuiteEnv:
+    """A robosuite task with flattened-state access, robomimic-style resets and upright frames."""
+
+    def __init__(self, env_args: dict, render: RenderSpec | None = None):
+        import robosuite
+
+        if env_args.get("type", ROBOSUITE_ENV_TYPE) != ROBOSUITE_ENV_TYPE:
+            raise ValueError(f"env_args type {env_args.get('type')} is not robosuite (type {ROBOSUITE_ENV_TYPE})")
+        self.env_args = env_args
+        self.render_spec = render
+        self.env = robosuite.make(env_args["env_name"], **_robosuite_kwargs(env_args))
+        self._renderer: SceneRenderer | None = None
+        self._rendered_model = None  # the MjModel the renderer mirrors; replaced on a model reload
+        self._loaded_xml: str | None = None
+        self._past_rerenders = 0
+        self.env.reset()
+
+    # --- episode control -------------------------------------------------------------------
+    def reset(self, seed: int | None = None) -> dict[str, np.ndarray]:
+        """A new randomized instance; `seed` makes it reproducible (the env's own generator is reseeded
+        in place, since robosuite's placement samplers hold a reference to it)."""
+        if seed is not None:
+            self.env.rng.bit_generator.state = np.random.default_rng(seed).bit_generator.state
+        return self.env.reset()
+
+    def step(self, action: np.ndarray) -> tuple[dict[str, np.ndarray], float, bool, dict]:
+        obs, reward, _, info = self.env.step(action)
+        success = self.is_success()
+        return obs, float(reward), success, {**info, "success": success}
+
+    def is_success(self) -> bool:
+        return bool(self.env._check_success())
+
+    def observation(self) -> dict[str, np.ndarray]:
+        return self.env._get_observations(force_update=True)
+
+    # --- states, robomimic style -----------------------------------------------------------
+    def get_state(self) -> np.ndarray:
+        return np.asarray(self.env.sim.get_state().flatten(), dtype=np.float64)
+
+    def set_state(self, state: np.ndarray) -> None:
+        self.env.sim.set_state_from_flattened(np.asarray(state, dtype=np.float64))
+        self.env.sim.forward()
+
+    def model_xml(self) -> str:
+        # sim.model's XML, not env.model's: the latter misses the Can task's visual target objects.
+        return self.env.sim.model.get_xml()
+
+    def reset_to(self, model_file: str | None, state: np.ndarray) -> None:
+        """Load a stored model (if given and different from the loaded one) and set a stored state."""
+        if model_file is not None:
+            xml = self.env.edit_model_xml(model_file)
+            if xml != self._loaded_xml:  # reloading costs ~1 s; consecutive demos often share a model
+                self.env.reset_from_xml_string(xml)
+                self.env.sim.reset()
+                self._loaded_xml = xml
+        self.set_state(state)
+
+    # --- frames -----------------------------------------------------------------------------
+    def render(self) -> np.ndarray:
+        """Upright uint8 (size, size, 3) frame of the current state."""
+        if self.render_spec is None:
+            raise RuntimeError("this environment was built without a RenderSpec; pass render=RenderSpec(...)")
+        model = self.env.sim.model._model
+        if self._renderer is None or model is not self._rendered_model:
+            if self._renderer is not None:
+                self._past_rerenders += self._renderer.rerenders
+                self._renderer.close()
+            self._renderer = SceneRenderer(self.model_xml(), self.render_spec)
+            self._rendered_model = model
+        self._renderer.sync(model, self.env.sim.data._data)
+        return self._renderer.render()
+
+    @property
+    def rerenders(self) -> int:
+        """Corrupt read-backs caught and re-rendered so far."""
+        return self._past_rerenders + (0 if self._renderer is None else self._renderer.rerenders)
+
+    @property
+    def action_dim(self) -> int:
+        return int(self.env.action_dim)
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+        self.env.close()

@@ -1,0 +1,178 @@
+"""Simplified visual meshes for low-resolution rendering.
+
+Software GL (llvmpipe) is vertex-bound: a Panda scene carries ~168k visual triangles, most of
+them far below one pixel at 128x128. We decimate each visual mesh (quadric edge collapse,
+`fast-simplification`) to a per-mesh target, carry the source normals over so shading keeps
+its creases, cache the result on disk, and point a copy of the model XML at the cached files.
+
+Only the *render* model uses these meshes; physics always runs on the unmodified model, so
+simplification can never change a trajectory.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from iris_vision.gl_backend import ensure_backend
+
+ensure_backend()  # MUJOCO_GL must be set before mujoco is imported
+
+import mujoco  # noqa: E402
+
+_CACHE_VERSION = "1"
+
+
+@dataclass(frozen=True)
+class MeshQuality:
+    """How hard to simplify: keep `keep_fraction` of each mesh's triangles, but never fewer than
+    `min_faces` (small meshes are left alone; the big ones carry the cost)."""
+
+    keep_fraction: float = 0.25
+    min_faces: int = 400
+
+    def target_faces(self, faces: int) -> int:
+        return max(self.min_faces, int(round(faces * self.keep_fraction)))
+
+
+def cache_dir() -> Path:
+    root = os.environ.get("IRIS_VISION_CACHE") or os.path.join(
+        os.environ.get("XDG_CACHE_HOME", os.path.expanduser("~/.cache")), "iris_vision"
+    )
+    path = Path(root) / "meshes"
+    path.mkdir(parents=True, exist_ok=True)
+    return path
+
+
+def _read_obj(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None]:
+    """Positions (V,3), triangles (F,3), normals (N,3) and per-corner normal indices (F,3), or None."""
+    verts, normals, faces, face_normals = [], [], [], []
+    with open(path) as f:
+        for line in f:
+            if line.startswith("v "):
+                verts.append(line.split()[1:4])
+            elif line.startswith("vn "):
+                normals.append(line.split()[1:4])
+            elif line.startswith("f "):
+                corners = [c.split("/") for c in line.split()[1:]]
+                for k in range(1, len(corners) - 1):  # fan-triangulate polygons
+                    tri = (corners[0], corners[k], corners[k + 1])
+                    faces.append([int(c[0]) for c in tri])
+                    if len(tri[0]) >= 3 and tri[0][2]:
+                        face_normals.append([int(c[2]) for c in tri])
+    v = np.asarray(verts, dtype=np.float64)
+    fc = np.asarray(faces, dtype=np.int64)
+    fc = np.where(fc < 0, fc + len(v), fc - 1)
+    if normals and len(face_normals) == len(faces):
+        n = np.asarray(normals, dtype=np.float64)
+        fn = np.asarray(face_normals, dtype=np.int64)
+        fn = np.where(fn < 0, fn + len(n), fn - 1)
+        return v, fc, n, fn
+    return v, fc, None, None
+
+
+def _read_any(path: Path):
+    if path.suffix.lower() == ".obj":
+        return _read_obj(path)
+    import trimesh  # STL and the rest; no normals worth keeping (MuJoCo computes its own)
+
+    mesh = trimesh.load(path, force="mesh", process=False)
+    return np.asarray(mesh.vertices, np.float64), np.asarray(mesh.faces, np.int64), None, None
+
+
+def _unit(x: np.ndarray) -> np.ndarray:
+    return x / np.maximum(np.linalg.norm(x, axis=-1, keepdims=True), 1e-12)
+
+
+def simplify_mesh(src: Path, dst: Path, quality: MeshQuality) -> int:
+    """Write a simplified copy of `src` to `dst` (OBJ); return its triangle count."""
+    import fast_simplification
+    from scipy.spatial import cKDTree
+
+    verts, faces, normals, corner_normals = _read_any(src)
+    # OBJ exporters duplicate vertices per face corner; merge them so the mesh is connected.
+    uniq, inverse = np.unique(np.round(verts, 7), axis=0, return_inverse=True)
+    inverse = inverse.reshape(-1)
+    merged_faces = inverse[faces]
+    target = quality.target_faces(len(faces))
+    if target >= len(faces):
+        new_v, new_f = uniq, merged_faces
+    else:
+        new_v, new_f = fast_simplification.simplify(
+            uniq.astype(np.float32), merged_faces.astype(np.int32), target_reduction=1.0 - target / len(faces)
+        )
+        new_v, new_f = np.asarray(new_v, np.float64), np.asarray(new_f, np.int64)
+
+    lines = [f"v {x:.7f} {y:.7f} {z:.7f}" for x, y, z in new_v]
+    if normals is None:
+        lines += [f"f {a + 1} {b + 1} {c + 1}" for a, b, c in new_f]
+    else:
+        # Each new corner takes, among the source normals at its nearest source position, the one
+        # best aligned with its new face: smooth regions stay smooth, creases stay sharp.
+        src_merged = merged_faces.reshape(-1)
+        src_normal = _unit(normals[corner_normals.reshape(-1)])
+        order = np.argsort(src_merged, kind="stable")
+        starts = np.searchsorted(src_merged[order], np.arange(len(uniq)))
+        counts = np.bincount(src_merged, minlength=len(uniq))
+        width = int(counts.max())
+        slots = np.full((len(uniq), width), -1, dtype=np.int64)
+        rank = np.arange(len(order)) - starts[src_merged[order]]
+        slots[src_merged[order], rank] = order
+
+        _, nearest = cKDTree(uniq).query(new_v)
+        tri = new_v[new_f]
+        face_n = _unit(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]))
+        cand = slots[nearest[new_f]]  # (F, 3, width) source corners
+        cand_n = np.where((cand >= 0)[..., None], src_normal[np.maximum(cand, 0)], 0.0)
+        score = np.einsum("fcwk,fk->fcw", cand_n, face_n)
+        score[cand < 0] = -np.inf
+        best = np.take_along_axis(cand_n, score.argmax(-1)[..., None, None].repeat(3, -1), axis=2)[:, :, 0]
+        out_n = _unit(best.reshape(-1, 3))
+        lines += [f"vn {x:.6f} {y:.6f} {z:.6f}" for x, y, z in out_n]
+        lines += [f"f {a + 1}//{3 * i + 1} {b + 1}//{3 * i + 2} {c + 1}//{3 * i + 3}" for i, (a, b, c) in enumerate(new_f)]
+
+    tmp = dst.with_name(dst.name + f".{os.getpid()}.tmp")
+    tmp.write_text("\n".join(lines) + "\n")
+    os.replace(tmp, dst)
+    return len(new_f)
+
+
+def _cached_simplified(src: Path, quality: MeshQuality) -> Path:
+    key = hashlib.sha1(
+        src.read_bytes() + f"|{quality.keep_fraction}|{quality.min_faces}|{_CACHE_VERSION}".encode()
+    ).hexdigest()[:20]
+    dst = cache_dir() / f"{src.stem}-{key}.obj"
+    if not dst.exists():
+        simplify_mesh(src, dst, quality)
+    return dst
+
+
+def simplify_model_xml(xml: str, quality: MeshQuality, visible_groups: tuple[int, ...] = (1, 2)) -> str:
+    """Return `xml` with every mesh drawn in `visible_groups` pointing at a simplified, cached copy.
+
+    Mesh assets with too few triangles to matter keep their original file.
+    """
+    model = mujoco.MjModel.from_xml_string(xml)
+    drawn = set()
+    for g in range(model.ngeom):
+        if model.geom_type[g] == mujoco.mjtGeom.mjGEOM_MESH and model.geom_group[g] in visible_groups:
+            mesh_id = model.geom_dataid[g]
+            if model.mesh_facenum[mesh_id] > quality.min_faces:
+                drawn.add(mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_MESH, mesh_id))
+
+    root = ET.fromstring(xml)
+    asset = root.find("asset")
+    for mesh in [] if asset is None else asset.findall("mesh"):
+        file = mesh.get("file")
+        name = mesh.get("name") or (Path(file).stem if file else None)
+        if file and name in drawn:
+            path = Path(file)
+            if not path.is_absolute():
+                raise ValueError(f"mesh {name!r} has a relative file path {file!r}; resolve asset paths first")
+            mesh.set("file", str(_cached_simplified(path, quality)))
+    return ET.tostring(root, encoding="unicode")

@@ -1,0 +1,221 @@
+"""Render every demo's states of a robomimic-layout file to frames, in parallel, resumably.
+
+Each worker process keeps one environment and one GL context for its whole life
+(`hard_reset=False`, no context rebuilds: that is where corrupt read-backs were seen). A finished
+demo's frames are saved to `OUT.parts/<demo>.npz` under a temporary name and renamed, so an
+interrupted run (Ctrl-C, kill -9) redoes no finished demo; when all demos are done the output
+file is assembled under `OUT.partial` and renamed to OUT. The input file is only ever read.
+"""
+
+from __future__ import annotations
+
+import json
+import multiprocessing as mp
+import os
+import queue
+import shutil
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+from iris_vision.data.files import atomic_output
+from iris_vision.data.robomimic_hdf5 import demo_names, open_dataset, write_array
+from iris_vision.render.renderer import RenderSpec
+
+PROGRESS_EVERY = 10  # frames between progress ticks from a worker
+
+
+@dataclass
+class RenderReport:
+    demos: int
+    frames: int
+    rendered_demos: int  # demos rendered by this run (the rest came from an earlier, interrupted run)
+    rerenders: int
+    seconds: float
+
+    @property
+    def fps(self) -> float:
+        return self.frames / self.seconds if self.seconds > 0 else float("nan")
+
+
+def parts_dir(out: str | os.PathLike) -> Path:
+    out = Path(out)
+    return out.with_name(out.name + ".parts")
+
+
+# ------------------------------------------------------------------------------------------------
+# Worker side
+# ------------------------------------------------------------------------------------------------
+_worker: dict = {}
+
+
+def _init_worker(src: str, spec: RenderSpec, backend: str, threads: int | None, progress) -> None:
+    if threads is not None:
+        os.environ.setdefault("LP_NUM_THREADS", str(threads))  # llvmpipe rasteriser threads
+    from iris_vision.gl_backend import select_backend
+
+    select_backend(backend)
+    _worker.update(src=src, spec=spec, progress=progress, env=None)
+
+
+def _worker_env(env_args: dict):
+    if _worker["env"] is None:
+        from iris_vision.envs.robosuite_env import RobosuiteEnv
+
+        _worker["env"] = RobosuiteEnv(env_args, render=_worker["spec"])
+    return _worker["env"]
+
+
+def _render_demo(name: str, out_dir: str) -> tuple[str, int, int]:
+    """Render one demo to `out_dir/<name>.npz`; return (name, frames, re-renders)."""
+    with h5py.File(_worker["src"], "r") as f:
+        env_args = json.loads(f["data"].attrs["env_args"])
+        g = f["data"][name]
+        states = g["states"][()]
+        actions = g["actions"][()]
+        model_file = g.attrs["model_file"]
+        has_next = "next_obs" in g
+    env = _worker_env(env_args)
+    before = env.rerenders
+    env.reset_to(model_file, states[0])
+    frames = np.empty((len(states), env.render_spec.size, env.render_spec.size, 3), np.uint8)
+    for t, state in enumerate(states):
+        env.set_state(state)
+        frames[t] = env.render()
+        if _worker["progress"] is not None and (t + 1) % PROGRESS_EVERY == 0:
+            _worker["progress"].put(PROGRESS_EVERY)
+    arrays = {"obs": frames}
+    if has_next:
+        # As robomimic does: next_obs[t] is obs[t+1]; the last one comes from playing the last action.
+        env.set_state(states[-1])
+        env.step(actions[-1])
+        arrays["next_obs"] = np.concatenate([frames[1:], env.render()[None]], axis=0)
+    if _worker["progress"] is not None:
+        _worker["progress"].put(len(states) % PROGRESS_EVERY)
+    final = Path(out_dir) / f"{name}.npz"
+    tmp = final.with_name(f"{name}.{os.getpid()}.tmp.npz")
+    np.savez(tmp, **arrays)
+    os.replace(tmp, final)
+    return name, len(states), env.rerenders - before
+
+
+# ------------------------------------------------------------------------------------------------
+# Driver
+# ------------------------------------------------------------------------------------------------
+def _check_parts_match(parts: Path, manifest: dict) -> None:
+    path = parts / "manifest.json"
+    if path.exists():
+        old = json.loads(path.read_text())
+        if old != manifest:
+            raise RuntimeError(
+                f"{parts} holds frames of an earlier run with other settings:\n  earlier: {old}\n  now:     {manifest}\n"
+                f"  fix: rerun with the earlier settings to resume, or delete {parts} to start over"
+            )
+    else:
+        parts.mkdir(parents=True, exist_ok=True)
+        path.write_text(json.dumps(manifest, sort_keys=True))
+
+
+def render_dataset(
+    src: str | os.PathLike,
+    out: str | os.PathLike,
+    spec: RenderSpec = RenderSpec(),
+    workers: int = 1,
+    backend: str = "auto",
+    progress: bool = True,
+) -> RenderReport:
+    """Render `obs/<camera>_image` (and `next_obs/...` where present) for every demo of `src` into `out`."""
+    src, out = Path(src).resolve(), Path(out).resolve()
+    if src == out:
+        raise ValueError(f"--out must differ from --dataset ({src}): inputs are never modified in place")
+    with open_dataset(src, require_states=True) as f:
+        names = demo_names(f)
+        lengths = {n: len(f["data"][n]["states"]) for n in names}
+    parts = parts_dir(out)
+    stat = src.stat()
+    _check_parts_match(parts, {"src": str(src), "src_size": stat.st_size, "src_mtime": stat.st_mtime_ns, "spec": spec.to_dict()})
+    todo = [n for n in names if not (parts / f"{n}.npz").exists()]
+    todo.sort(key=lambda n: -lengths[n])  # longest first balances the workers
+
+    start = time.time()
+    rerenders = 0
+    total_frames = sum(lengths.values())
+    bar = _progress_bar(total_frames - sum(lengths[n] for n in todo), total_frames, progress)
+    if todo:
+        workers = max(1, min(workers, len(todo)))
+        if workers == 1:
+            _init_worker(str(src), spec, backend, None, None)
+            for n in todo:
+                _, frames, rr = _render_demo(n, str(parts))
+                rerenders += rr
+                bar.update(frames)
+        else:
+            rerenders = _render_in_pool(src, parts, spec, backend, todo, workers, bar)
+    bar.close()
+    _assemble(src, out, parts, names, spec)
+    shutil.rmtree(parts)
+    return RenderReport(len(names), total_frames, len(todo), rerenders, time.time() - start)
+
+
+def _progress_bar(initial: int, total: int, enabled: bool):
+    from tqdm import tqdm
+
+    return tqdm(total=total, initial=initial, unit="frame", desc="render", disable=not enabled, smoothing=0.1)
+
+
+def _render_in_pool(src: Path, parts: Path, spec: RenderSpec, backend: str, todo: list[str], workers: int, bar) -> int:
+    # Spawned, not forked: a forked child would inherit the parent's GL/EGL state.
+    ctx = mp.get_context("spawn")
+    ticks = ctx.Queue()
+    threads = max(1, (os.cpu_count() or 1) // workers)
+    rerenders = 0
+    with ctx.Pool(workers, initializer=_init_worker, initargs=(str(src), spec, backend, threads, ticks)) as pool:
+        pending = [pool.apply_async(_render_demo, (n, str(parts))) for n in todo]
+        while pending:
+            try:
+                bar.update(ticks.get(timeout=0.2))
+            except queue.Empty:
+                pass
+            for job in [j for j in pending if j.ready()]:
+                pending.remove(job)
+                _, _, rr = job.get()  # re-raises a worker's exception here
+                rerenders += rr
+        while True:
+            try:
+                bar.update(ticks.get_nowait())
+            except queue.Empty:
+                break
+    return rerenders
+
+
+def _assemble(src: Path, out: Path, parts: Path, names: list[str], spec: RenderSpec) -> None:
+    key = f"{spec.camera}_image"
+    with atomic_output(out) as tmp, h5py.File(src, "r") as fin, h5py.File(tmp, "w") as fout:
+        for k, v in fin.attrs.items():
+            fout.attrs[k] = v
+        for top in fin:
+            if top != "data":
+                fin.copy(fin[top], fout, name=top)
+        data = fout.create_group("data")
+        for k, v in fin["data"].attrs.items():
+            data.attrs[k] = v
+        data.attrs["render_spec"] = json.dumps(spec.to_dict(), sort_keys=True)
+        for name in names:
+            g_in = fin["data"][name]
+            g_out = data.create_group(name)
+            for k, v in g_in.attrs.items():
+                g_out.attrs[k] = v
+            for member in g_in:
+                if member in ("obs", "next_obs"):
+                    sub = g_out.create_group(member)
+                    for k in g_in[member]:
+                        if k != key:
+                            g_in.copy(g_in[member][k], sub, name=k)
+                else:
+                    g_in.copy(g_in[member], g_out, name=member)
+            with np.load(parts / f"{name}.npz") as frames:
+                for member in frames.files:
+                    write_array(g_out.require_group(member), key, frames[member])

@@ -1,0 +1,148 @@
+"""Off-screen frames of a MuJoCo scene: one renderer for dataset replay and live rollouts alike.
+
+The renderer owns a *render model* compiled from the scene XML (optionally with simplified
+visual meshes) and mirrors a physics model into it before each frame: joint positions, mocap
+poses and the colours robosuite changes at run time. Kinematics alone places every geom, so a
+frame depends only on the state, whichever path produced it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from iris_vision.gl_backend import ensure_backend
+
+ensure_backend()  # MUJOCO_GL must be set before mujoco is imported
+
+import mujoco  # noqa: E402
+
+from iris_vision.render.fast_meshes import MeshQuality, simplify_model_xml  # noqa: E402
+
+# robosuite's off-screen context: collision geoms (group 0) hidden, visual (1) and group 2 shown.
+GEOM_GROUPS = (0, 1, 1, 0, 0, 0)
+_MAX_GEOM = 10000
+
+# Mean |difference| between horizontally adjacent pixels. Rendered scenes sit around 3-10 grey
+# levels; a read-back of an uninitialised buffer is noise at ~85. Anything above this is re-rendered.
+NOISE_THRESHOLD = 40.0
+
+
+@dataclass(frozen=True)
+class RenderSpec:
+    """What a frame is: camera, square size, and whether visual meshes are simplified."""
+
+    camera: str = "frontview"
+    size: int = 128
+    fast: bool = True
+    keep_fraction: float = 0.25
+    min_faces: int = 400
+
+    @property
+    def quality(self) -> MeshQuality:
+        return MeshQuality(self.keep_fraction, self.min_faces)
+
+    def to_dict(self) -> dict:
+        return {k: getattr(self, k) for k in ("camera", "size", "fast", "keep_fraction", "min_faces")}
+
+
+class CorruptFrameError(RuntimeError):
+    pass
+
+
+def frame_noise(frame: np.ndarray) -> float:
+    """Cheap corruption score: mean absolute difference of horizontal neighbours (grey levels)."""
+    a = frame.astype(np.int16)
+    return float(np.abs(a[:, 1:] - a[:, :-1]).mean())
+
+
+_GL_CONTEXT = None
+
+
+def _gl_context(size: int):
+    """One GL context per process, kept for the process's life: rebuilding contexts is slow and is
+    where corrupt read-backs were seen."""
+    global _GL_CONTEXT
+    if _GL_CONTEXT is None:
+        _GL_CONTEXT = mujoco.GLContext(max(size, 640), max(size, 480))
+        _GL_CONTEXT.make_current()
+    return _GL_CONTEXT
+
+
+class SceneRenderer:
+    """Renders upright uint8 (size, size, 3) frames of the scene described by `xml`."""
+
+    def __init__(self, xml: str, spec: RenderSpec = RenderSpec()):
+        self.spec = spec
+        self.rerenders = 0
+        render_xml = simplify_model_xml(xml, spec.quality) if spec.fast else xml
+        self.model = mujoco.MjModel.from_xml_string(render_xml)
+        self.model.vis.global_.offwidth = max(self.model.vis.global_.offwidth, spec.size)
+        self.model.vis.global_.offheight = max(self.model.vis.global_.offheight, spec.size)
+        self.data = mujoco.MjData(self.model)
+        cam_id = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_CAMERA, spec.camera)
+        if cam_id < 0:
+            names = [mujoco.mj_id2name(self.model, mujoco.mjtObj.mjOBJ_CAMERA, i) for i in range(self.model.ncam)]
+            raise ValueError(f"camera {spec.camera!r} is not in the model; cameras: {names}")
+        _gl_context(spec.size).make_current()
+        self._scene = mujoco.MjvScene(self.model, maxgeom=_MAX_GEOM)
+        self._context = mujoco.MjrContext(self.model, mujoco.mjtFontScale.mjFONTSCALE_150)
+        mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, self._context)
+        self._option = mujoco.MjvOption()
+        self._option.geomgroup[:] = GEOM_GROUPS
+        self._camera = mujoco.MjvCamera()
+        self._camera.type = mujoco.mjtCamera.mjCAMERA_FIXED
+        self._camera.fixedcamid = cam_id
+        self._perturb = mujoco.MjvPerturb()
+        self._viewport = mujoco.MjrRect(0, 0, spec.size, spec.size)
+        self._pixels = np.empty((spec.size, spec.size, 3), dtype=np.uint8)
+
+    def close(self) -> None:
+        if self._context is not None:
+            self._context.free()
+            self._context = None
+
+    def sync(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
+        """Mirror the pose and run-time colours of a physics model (same XML) into the render model."""
+        if model.nq != self.model.nq or model.ngeom != self.model.ngeom:
+            raise ValueError("render model and physics model come from different scenes")
+        self.data.qpos[:] = data.qpos
+        self.data.mocap_pos[:] = data.mocap_pos
+        self.data.mocap_quat[:] = data.mocap_quat
+        self.model.geom_rgba[:] = model.geom_rgba
+        self.model.site_rgba[:] = model.site_rgba
+        self._forward_kinematics()
+
+    def set_qpos(self, qpos: np.ndarray) -> None:
+        self.data.qpos[:] = qpos
+        self._forward_kinematics()
+
+    def _forward_kinematics(self) -> None:
+        # Geom, site and camera poses are all a frame needs; no dynamics, no collisions.
+        mujoco.mj_kinematics(self.model, self.data)
+        mujoco.mj_comPos(self.model, self.data)
+        mujoco.mj_camlight(self.model, self.data)
+
+    def _draw(self) -> np.ndarray:
+        # Several renderers may share the process's GL context: bind our own framebuffer each time.
+        mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, self._context)
+        mujoco.mjv_updateScene(
+            self.model, self.data, self._option, self._perturb, self._camera, mujoco.mjtCatBit.mjCAT_ALL, self._scene
+        )
+        mujoco.mjr_render(self._viewport, self._scene, self._context)
+        mujoco.mjr_readPixels(self._pixels, None, self._viewport, self._context)
+        return self._pixels[::-1].copy()  # OpenGL reads bottom-up; store upright
+
+    def render(self, retries: int = 3) -> np.ndarray:
+        """The current frame, upright. A corrupt read-back is re-rendered (counted in `rerenders`)."""
+        _gl_context(self.spec.size).make_current()
+        for _ in range(retries + 1):
+            frame = self._draw()
+            if frame_noise(frame) < NOISE_THRESHOLD:
+                return frame
+            self.rerenders += 1
+        raise CorruptFrameError(
+            f"{retries + 1} read-backs in a row were noise (score {frame_noise(frame):.0f} >= {NOISE_THRESHOLD}); "
+            "the GL driver is not rendering. Try --backend osmesa."
+        )

@@ -1,0 +1,58 @@
+#!/usr/bin/env python
+"""Render camera frames for every state of a robomimic-layout dataset.
+
+    python scripts/render_images.py --dataset IN.hdf5 --out OUT.hdf5 [--camera frontview] [--size 128]
+        [--workers N] [--backend auto|egl|osmesa] [--full-meshes]
+
+Writes obs/<camera>_image (N, size, size, 3) uint8, upright (and next_obs/... where IN has next_obs),
+plus everything else of IN, to OUT. IN is never modified. Rerun the same command to resume.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--dataset", required=True, help="input robomimic-layout HDF5 with states and model_file")
+    p.add_argument("--out", required=True, help="output HDF5 (written as OUT.partial, renamed when complete)")
+    p.add_argument("--camera", default="frontview")
+    p.add_argument("--size", type=int, default=128)
+    p.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="render processes (default: one per core)")
+    p.add_argument("--backend", default="auto", choices=["auto", "egl", "osmesa"])
+    p.add_argument("--full-meshes", action="store_true", help="render the original visual meshes (slower; no simplification)")
+    p.add_argument("--keep-fraction", type=float, default=0.25, help="share of each large visual mesh's triangles kept")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    args = p.parse_args(argv)
+
+    from iris_vision.gl_backend import RenderBackendError, select_backend
+
+    try:
+        backend = select_backend(args.backend)
+    except RenderBackendError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+
+    from iris_vision.data.robomimic_hdf5 import DatasetError
+    from iris_vision.render.render_dataset import render_dataset
+    from iris_vision.render.renderer import RenderSpec
+
+    spec = RenderSpec(camera=args.camera, size=args.size, fast=not args.full_meshes, keep_fraction=args.keep_fraction)
+    try:
+        report = render_dataset(args.dataset, args.out, spec, workers=args.workers, backend=backend, progress=not args.quiet)
+    except DatasetError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    print(
+        f"rendered {report.frames} frames of {report.demos} demos ({report.rendered_demos} this run) to {args.out} "
+        f"in {report.seconds:.1f} s ({report.fps:.1f} frames/s, backend {backend}, {args.workers} workers); "
+        f"corrupt frames re-rendered: {report.rerenders}"
+    )
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
