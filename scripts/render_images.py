@@ -2,7 +2,7 @@
 """Render camera frames for every state of a robomimic-layout dataset.
 
     python scripts/render_images.py --dataset IN.hdf5 --out OUT.hdf5 [--camera frontview] [--size 128]
-        [--workers N] [--backend auto|egl|osmesa] [--full-meshes]
+        [--workers N] [--backend auto|egl|osmesa] [--full-meshes] [--max-error-mm 1.5]
 
 Writes obs/<camera>_image (N, size, size, 3) uint8, upright (and next_obs/... where IN has next_obs),
 plus everything else of IN, to OUT. IN is never modified. Rerun the same command to resume.
@@ -24,7 +24,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="render processes (default: one per core)")
     p.add_argument("--backend", default="auto", choices=["auto", "egl", "osmesa"])
     p.add_argument("--full-meshes", action="store_true", help="render the original visual meshes (slower; no simplification)")
-    p.add_argument("--keep-fraction", type=float, default=0.25, help="share of each large visual mesh's triangles kept")
+    p.add_argument("--max-error-mm", type=float, default=1.5,
+                   help="how far (95th percentile, mm) a simplified visual mesh may stray from the original")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     args = p.parse_args(argv)
 
@@ -40,7 +41,8 @@ def main(argv: list[str] | None = None) -> int:
     from iris_vision.render.render_dataset import render_dataset
     from iris_vision.render.renderer import RenderSpec
 
-    spec = RenderSpec(camera=args.camera, size=args.size, fast=not args.full_meshes, keep_fraction=args.keep_fraction)
+    spec = RenderSpec(camera=args.camera, size=args.size, fast=not args.full_meshes,
+                      max_error_mm=args.max_error_mm)
     try:
         report = render_dataset(args.dataset, args.out, spec, workers=args.workers, backend=backend, progress=not args.quiet)
     except DatasetError as e:

@@ -30,14 +30,17 @@ _CACHE_VERSION = "1"
 
 @dataclass(frozen=True)
 class MeshQuality:
-    """How hard to simplify: keep `keep_fraction` of each mesh's triangles, but never fewer than
-    `min_faces` (small meshes are left alone; the big ones carry the cost)."""
+    """How far a simplified mesh may stray from the original: `percentile` % of its source vertices
+    stay within `max_error_mm` of the simplified surface (the maximum is ruled by a few stray
+    vertices that no one sees). Each mesh gets the smallest triangle budget on
+    `LADDER` that keeps this (measured: the arm links lose little at 5 %, the large pedestal
+    visibly collapses there). Meshes of at most `min_faces` triangles are left alone."""
 
-    keep_fraction: float = 0.25
+    max_error_mm: float = 1.5
     min_faces: int = 400
+    percentile: float = 95.0
 
-    def target_faces(self, faces: int) -> int:
-        return max(self.min_faces, int(round(faces * self.keep_fraction)))
+    LADDER = (0.03, 0.05, 0.08, 0.12, 0.2, 0.3, 0.5)
 
 
 def cache_dir() -> Path:
@@ -89,6 +92,44 @@ def _unit(x: np.ndarray) -> np.ndarray:
     return x / np.maximum(np.linalg.norm(x, axis=-1, keepdims=True), 1e-12)
 
 
+def _point_triangle_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """Exact distance from points p to triangles (a, b, c), all (M, 3)."""
+
+    def to_segment(x, y):
+        d = y - x
+        t = np.clip(np.einsum("mk,mk->m", p - x, d) / np.maximum(np.einsum("mk,mk->m", d, d), 1e-18), 0, 1)
+        return np.linalg.norm(p - (x + t[:, None] * d), axis=1)
+
+    n = np.cross(b - a, c - a)
+    n_len = np.linalg.norm(n, axis=1)
+    n_hat = n / np.maximum(n_len, 1e-18)[:, None]
+    height = np.einsum("mk,mk->m", p - a, n_hat)
+    q = p - height[:, None] * n_hat
+    inside = n_len > 1e-18
+    for x, y in ((a, b), (b, c), (c, a)):
+        inside &= np.einsum("mk,mk->m", np.cross(y - x, q - x), n) >= 0
+    edges = np.minimum(np.minimum(to_segment(a, b), to_segment(b, c)), to_segment(c, a))
+    return np.where(inside, np.abs(height), edges)
+
+
+def surface_deviation(
+    points: np.ndarray, verts: np.ndarray, faces: np.ndarray, percentile: float = 100.0, candidates: int = 32
+) -> float:
+    """A percentile (100: the largest) of the distances (model units) from `points` to the surface
+    (verts, faces). Each point is tested against the triangles with the nearest centroids, which
+    can only over-estimate."""
+    from scipy.spatial import cKDTree
+
+    tri = verts[faces]
+    k = min(candidates, len(faces))
+    _, idx = cKDTree(tri.mean(axis=1)).query(points, k=k)
+    idx = idx.reshape(len(points), k)
+    p = np.repeat(points, k, axis=0)
+    t = tri[idx.reshape(-1)]
+    d = _point_triangle_distance(p, t[:, 0], t[:, 1], t[:, 2]).reshape(len(points), k)
+    return float(np.percentile(d.min(axis=1), percentile))
+
+
 def simplify_mesh(src: Path, dst: Path, quality: MeshQuality) -> int:
     """Write a simplified copy of `src` to `dst` (OBJ); return its triangle count."""
     import fast_simplification
@@ -99,14 +140,16 @@ def simplify_mesh(src: Path, dst: Path, quality: MeshQuality) -> int:
     uniq, inverse = np.unique(np.round(verts, 7), axis=0, return_inverse=True)
     inverse = inverse.reshape(-1)
     merged_faces = inverse[faces]
-    target = quality.target_faces(len(faces))
-    if target >= len(faces):
-        new_v, new_f = uniq, merged_faces
-    else:
-        new_v, new_f = fast_simplification.simplify(
-            uniq.astype(np.float32), merged_faces.astype(np.int32), target_reduction=1.0 - target / len(faces)
-        )
-        new_v, new_f = np.asarray(new_v, np.float64), np.asarray(new_f, np.int64)
+    new_v, new_f = uniq, merged_faces
+    if len(faces) > quality.min_faces:
+        for keep in quality.LADDER:
+            v, f = fast_simplification.simplify(
+                uniq.astype(np.float32), merged_faces.astype(np.int32), target_reduction=1.0 - keep
+            )
+            v, f = np.asarray(v, np.float64), np.asarray(f, np.int64)
+            if len(f) and surface_deviation(uniq, v, f, quality.percentile) * 1000 <= quality.max_error_mm:
+                new_v, new_f = v, f
+                break
 
     lines = [f"v {x:.7f} {y:.7f} {z:.7f}" for x, y, z in new_v]
     if normals is None:
@@ -144,7 +187,7 @@ def simplify_mesh(src: Path, dst: Path, quality: MeshQuality) -> int:
 
 def _cached_simplified(src: Path, quality: MeshQuality) -> Path:
     key = hashlib.sha1(
-        src.read_bytes() + f"|{quality.keep_fraction}|{quality.min_faces}|{_CACHE_VERSION}".encode()
+        src.read_bytes() + f"|{quality.max_error_mm}|{quality.min_faces}|{quality.percentile}|{_CACHE_VERSION}".encode()
     ).hexdigest()[:20]
     dst = cache_dir() / f"{src.stem}-{key}.obj"
     if not dst.exists():

@@ -36,15 +36,15 @@ class RenderSpec:
     camera: str = "frontview"
     size: int = 128
     fast: bool = True
-    keep_fraction: float = 0.25
+    max_error_mm: float = 1.5
     min_faces: int = 400
 
     @property
     def quality(self) -> MeshQuality:
-        return MeshQuality(self.keep_fraction, self.min_faces)
+        return MeshQuality(self.max_error_mm, self.min_faces)
 
     def to_dict(self) -> dict:
-        return {k: getattr(self, k) for k in ("camera", "size", "fast", "keep_fraction", "min_faces")}
+        return {k: getattr(self, k) for k in ("camera", "size", "fast", "max_error_mm", "min_faces")}
 
 
 class CorruptFrameError(RuntimeError):

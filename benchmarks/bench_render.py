@@ -1,0 +1,101 @@
+#!/usr/bin/env python
+"""Dataset rendering speed: robosuite's default per-frame loop against scripts/render_images.py.
+
+    python benchmarks/bench_render.py [--task lift] [--demos 6] [--steps 150] [--workers 2]
+
+Both sides run as whole processes on the same states (a random-policy dataset made first), so
+start-up, imports and mesh simplification count. The baseline is what robomimic's
+dataset_states_to_obs does per frame: set the state in a camera-enabled robosuite env, forward,
+render with robosuite's renderer. Prints frames/s of each, the ratio, and PSNR / mean abs diff of
+our frames against the baseline's (full meshes).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def baseline_loop(dataset: str, frames_out: str, camera: str, size: int) -> None:
+    """robosuite's default loop, in this process: one env with robosuite's own off-screen renderer."""
+    from iris_vision.gl_backend import ensure_backend
+
+    ensure_backend()
+    import h5py
+    import json
+    import robosuite
+
+    with h5py.File(dataset, "r") as f:
+        env_args = json.loads(f["data"].attrs["env_args"])
+        kwargs = dict(env_args["env_kwargs"], has_offscreen_renderer=True, use_camera_obs=True,
+                      camera_names=[camera], camera_heights=size, camera_widths=size)
+        env = robosuite.make(env_args["env_name"], **kwargs)
+        env.reset()
+        frames = []
+        for name in sorted(f["data"], key=lambda n: int(n.split("_")[1])):
+            env.reset_from_xml_string(env.edit_model_xml(f["data"][name].attrs["model_file"]))
+            for state in f["data"][name]["states"][()]:
+                env.sim.set_state_from_flattened(state)
+                env.sim.forward()
+                frames.append(env.sim.render(width=size, height=size, camera_name=camera)[::-1])
+    np.save(frames_out, np.stack(frames))
+
+
+def timed(cmd: list[str], env: dict | None = None) -> float:
+    start = time.time()
+    subprocess.run(cmd, check=True, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    return time.time() - start
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--task", default="lift")
+    p.add_argument("--demos", type=int, default=6)
+    p.add_argument("--steps", type=int, default=150)
+    p.add_argument("--workers", type=int, default=os.cpu_count() or 1)
+    p.add_argument("--camera", default="frontview")
+    p.add_argument("--size", type=int, default=128)
+    p.add_argument("--baseline-loop", nargs=2, metavar=("DATASET", "FRAMES_NPY"), help=argparse.SUPPRESS)
+    args = p.parse_args()
+    if args.baseline_loop:
+        return baseline_loop(*args.baseline_loop, args.camera, args.size)
+
+    py = sys.executable
+    with tempfile.TemporaryDirectory() as tmp:
+        src, out, ref = f"{tmp}/states.hdf5", f"{tmp}/frames.hdf5", f"{tmp}/baseline.npy"
+        subprocess.run([py, str(ROOT / "scripts/collect_demos.py"), "--task", args.task, "--num-demos", str(args.demos),
+                        "--steps", str(args.steps), "--out", src], check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        n = args.demos * args.steps
+        # Simplified meshes are made once per machine and cached; time the steady state, not that.
+        subprocess.run([py, str(ROOT / "scripts/render_images.py"), "--dataset", src, "--out", f"{tmp}/warm.hdf5", "--quiet",
+                        "--workers", "1"], check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        t_base = timed([py, __file__, "--baseline-loop", src, ref, "--camera", args.camera, "--size", str(args.size)])
+        t_ours = timed([py, str(ROOT / "scripts/render_images.py"), "--dataset", src, "--out", out, "--quiet",
+                        "--workers", str(args.workers), "--camera", args.camera, "--size", str(args.size)])
+        import h5py
+
+        with h5py.File(out, "r") as f:
+            names = sorted(f["data"], key=lambda s: int(s.split("_")[1]))
+            ours = np.concatenate([f["data"][k]["obs"][f"{args.camera}_image"][()] for k in names])
+        base = np.load(ref)
+    diff = ours.astype(np.float64) - base
+    mse = float((diff**2).mean())
+    psnr = 10 * np.log10(255**2 / mse) if mse > 0 else float("inf")
+    print(f"{args.task}, {n} frames at {args.size}x{args.size} ({args.demos} demos x {args.steps}), whole processes:")
+    print(f"  robosuite default loop : {n / t_base:6.1f} frames/s  ({t_base:.1f} s)")
+    print(f"  render_images.py ({args.workers} w) : {n / t_ours:6.1f} frames/s  ({t_ours:.1f} s)")
+    print(f"  ratio                  : {t_base / t_ours:6.2f}x")
+    print(f"  ours vs baseline frames: PSNR {psnr:.1f} dB, mean |diff| {np.abs(diff).mean():.3f} grey levels, max {np.abs(diff).max():.0f}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,95 @@
+"""Real robosuite environments with real off-screen rendering."""
+
+import numpy as np
+import pytest
+
+from iris_vision.envs.robosuite_env import RobosuiteEnv, env_args_from_json, env_args_to_json, make_env_args
+from iris_vision.render.renderer import NOISE_THRESHOLD, RenderSpec, frame_noise
+
+
+def robosuite_camera_frame(env: RobosuiteEnv, spec: RenderSpec) -> np.ndarray:
+    """The frame robosuite itself renders for the same state (its OpenGL convention: upside down)."""
+    import robosuite
+
+    kwargs = dict(env.env_args["env_kwargs"], has_offscreen_renderer=True, use_camera_obs=True,
+                  camera_names=[spec.camera], camera_heights=spec.size, camera_widths=spec.size)
+    ref = robosuite.make(env.env_args["env_name"], **kwargs)
+    ref.reset()
+    ref.reset_from_xml_string(ref.edit_model_xml(env.model_xml()))
+    ref.sim.set_state_from_flattened(env.get_state())
+    ref.sim.forward()
+    frame = ref.sim.render(width=spec.size, height=spec.size, camera_name=spec.camera)
+    ref.close()
+    return frame
+
+
+@pytest.mark.parametrize("task", ["lift", "can"])
+def test_frames_are_upright_and_non_trivial(task):
+    spec = RenderSpec(fast=False)
+    env = RobosuiteEnv(make_env_args(task), render=spec)
+    env.reset(seed=0)
+    frame = env.render()
+    assert frame.shape == (128, 128, 3) and frame.dtype == np.uint8
+    assert frame.std() > 20, "frame is nearly uniform"
+    assert frame_noise(frame) < NOISE_THRESHOLD
+    raw = robosuite_camera_frame(env, spec)
+    # Ours equals robosuite's frame flipped upright, and clearly differs from it unflipped.
+    assert np.abs(frame.astype(int) - raw[::-1]).mean() < 0.5
+    assert np.abs(frame.astype(int) - raw).mean() > 10
+    # Upright: the floor (darker, textured) is at the bottom, the lighter wall at the top.
+    assert frame[:20].mean() > frame[-20:].mean()
+    env.close()
+
+
+def test_states_env_args_and_seeded_resets(lift_env_args):
+    env = RobosuiteEnv(env_args_from_json(env_args_to_json(lift_env_args)))
+    cube_a = env.reset(seed=3)["cube_pos"]
+    cube_b = env.reset(seed=4)["cube_pos"]
+    cube_c = env.reset(seed=3)["cube_pos"]
+    assert np.allclose(cube_a, cube_c) and not np.allclose(cube_a, cube_b)
+    assert not env.is_success()
+    state = env.get_state()
+    assert state.shape == (32,)  # Lift/Panda: [time, qpos(16), qvel(15)]
+    for _ in range(5):
+        env.step(np.full(env.action_dim, 0.5))
+    assert not np.allclose(env.get_state(), state)
+    env.reset_to(env.model_xml(), state)
+    assert np.allclose(env.get_state(), state)
+    env.close()
+
+
+def test_replayed_frame_equals_live_frame(lift_env_args):
+    """A frame rendered during a live rollout and the frame replayed from its stored (model, state)
+    in a fresh environment agree: same renderer, same kinematics."""
+    spec = RenderSpec()
+    live = RobosuiteEnv(lift_env_args, render=spec)
+    live.reset(seed=1)
+    rng = np.random.default_rng(0)
+    records = []
+    for _ in range(6):
+        live.step(rng.uniform(-1, 1, live.action_dim))
+        records.append((live.get_state(), live.render()))
+    xml = live.model_xml()
+    live.close()
+    fresh = RobosuiteEnv(lift_env_args, render=spec)
+    for state, frame in records:
+        fresh.reset_to(xml, state)
+        diff = np.abs(fresh.render().astype(int) - frame)
+        assert diff.mean() < 0.05 and diff.max() <= 8
+    fresh.close()
+
+
+def test_simplified_meshes_are_indistinguishable(lift_env_args):
+    env = RobosuiteEnv(lift_env_args, render=RenderSpec(fast=False))
+    env.reset(seed=2)
+    full = env.render().astype(np.float64)
+    from iris_vision.render.renderer import SceneRenderer
+
+    fast = SceneRenderer(env.model_xml(), RenderSpec(fast=True))
+    fast.sync(env.env.sim.model._model, env.env.sim.data._data)
+    frame = fast.render().astype(np.float64)
+    psnr = 10 * np.log10(255**2 / ((frame - full) ** 2).mean())
+    assert psnr >= 35.0
+    assert fast.model.mesh_facenum.sum() < 0.5 * env._renderer.model.mesh_facenum.sum()
+    fast.close()
+    env.close()

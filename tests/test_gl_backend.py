@@ -1,0 +1,26 @@
+import os
+import subprocess
+import sys
+
+import pytest
+
+from iris_vision.gl_backend import probe, select_backend
+
+
+def test_this_machine_has_a_working_backend():
+    assert probe("egl") is None or probe("osmesa") is None
+
+
+def test_unknown_backend_is_rejected():
+    with pytest.raises(ValueError, match="auto, egl, osmesa"):
+        select_backend("vulkan")
+
+
+def test_failure_names_each_backend_and_the_fix():
+    """A user-chosen backend that cannot work here (glfw needs a display) fails with a clear message."""
+    env = {k: v for k, v in os.environ.items() if k != "DISPLAY"}
+    env["MUJOCO_GL"] = "glfw"
+    code = "from iris_vision.gl_backend import select_backend; select_backend('auto')"
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
+    assert out.returncode != 0
+    assert "Tried:" in out.stderr and "glfw:" in out.stderr and "apt-get install" in out.stderr

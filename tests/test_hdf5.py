@@ -1,0 +1,109 @@
+"""robomimic HDF5 layout: round trip and every validation error."""
+
+import h5py
+import numpy as np
+import pytest
+
+from iris_vision.data.robomimic_hdf5 import (
+    DatasetError, Demo, demo_names, open_dataset, read_demo, read_env_args, read_masks, write_dataset,
+)
+
+
+def make_demo(n=5, with_images=False):
+    obs = {"robot0_eef_pos": np.random.rand(n, 3), "object-state": np.random.rand(n, 10)}
+    if with_images:
+        obs["frontview_image"] = np.random.randint(0, 255, (n, 8, 8, 3), dtype=np.uint8)
+    return Demo(actions=np.random.uniform(-1, 1, (n, 7)), rewards=np.zeros(n), dones=np.eye(1, n, n - 1)[0].astype(int),
+                states=np.random.rand(n, 32), obs=obs, next_obs={k: v.copy() for k, v in obs.items()},
+                model_file="<mujoco/>", attrs={"strategy": "left"})
+
+
+ENV_ARGS = {"env_name": "Lift", "type": 1, "env_kwargs": {"robots": ["Panda"]}}
+
+
+@pytest.fixture
+def good(tmp_path):
+    path = tmp_path / "good.hdf5"
+    demos = [make_demo(5, True) for _ in range(11)]
+    write_dataset(path, demos, ENV_ARGS, masks={"train": [f"demo_{i}" for i in range(10)], "valid": ["demo_10"]})
+    return path, demos
+
+
+def test_round_trip(good):
+    path, demos = good
+    assert not path.with_name(path.name + ".partial").exists()
+    with open_dataset(path, require_states=True, image_keys=["frontview_image"], image_size=8) as f:
+        assert demo_names(f)[:3] == ["demo_0", "demo_1", "demo_2"] and demo_names(f)[-1] == "demo_10"
+        assert read_env_args(f) == ENV_ARGS
+        assert f["data"].attrs["total"] == 55
+        assert read_masks(f) == {"train": [f"demo_{i}" for i in range(10)], "valid": ["demo_10"]}
+        back = read_demo(f, "demo_3")
+        assert f["data/demo_3"].attrs["num_samples"] == 5
+    src = demos[3]
+    assert np.array_equal(back.actions, src.actions) and np.array_equal(back.states, src.states)
+    assert all(np.array_equal(back.obs[k], src.obs[k]) for k in src.obs)
+    assert back.model_file == "<mujoco/>" and back.attrs["strategy"] == "left"
+
+
+def corrupt(path, edit):
+    with h5py.File(path, "r+") as f:
+        edit(f)
+
+
+CASES = {
+    "missing data group": (lambda f: f.move("data", "other"), "no 'data' group", {}),
+    "missing actions": (lambda f: f["data/demo_2"].__delitem__("actions"), "demo_2: 'actions'", {}),
+    "length mismatch": (lambda f: (f["data/demo_1/obs"].__delitem__("robot0_eef_pos"),
+                                   f["data/demo_1/obs"].create_dataset("robot0_eef_pos", data=np.zeros((4, 3)))),
+                        "demo_1: 'obs/robot0_eef_pos': has 4 rows", {}),
+    "nan in actions": (lambda f: f["data/demo_4/actions"].__setitem__((2, 1), np.nan), "demo_4: 'actions': contains NaN", {}),
+    "inf in obs": (lambda f: f["data/demo_0/next_obs/object-state"].__setitem__((1, 0), np.inf), "'next_obs/object-state'", {}),
+    "states missing": (lambda f: f["data/demo_5"].__delitem__("states"), "demo_5: 'states'", {"require_states": True}),
+    "model_file missing": (lambda f: f["data/demo_5"].attrs.__delitem__("model_file"), "model_file", {"require_states": True}),
+    "image dtype": (lambda f: (f["data/demo_6/obs"].__delitem__("frontview_image"),
+                               f["data/demo_6/obs"].create_dataset("frontview_image", data=np.zeros((5, 8, 8, 3), np.float32))),
+                    "demo_6: 'obs/frontview_image': is float32", {"image_keys": ["frontview_image"]}),
+    "image size": (lambda f: None, "images are 8x8, expected 128x128", {"image_keys": ["frontview_image"], "image_size": 128}),
+    "image missing": (lambda f: f["data/demo_7/obs"].__delitem__("frontview_image"), "render_images.py", {"image_keys": ["frontview_image"]}),
+    "bad env_args": (lambda f: f["data"].attrs.__setitem__("env_args", "{not json"), "env_args", {}),
+    "total mismatch": (lambda f: f["data"].attrs.__setitem__("total", 3), "'total' is 3", {}),
+    "mask names missing demo": (lambda f: (f["mask"].__delitem__("valid"), f["mask"].create_dataset("valid", data=[b"demo_99"])),
+                                "mask/valid", {}),
+}
+
+
+@pytest.mark.parametrize("case", sorted(CASES))
+def test_validation_errors_name_file_demo_key_and_fix(good, case):
+    path, _ = good
+    edit, expected, kwargs = CASES[case]
+    corrupt(path, edit)
+    with pytest.raises(DatasetError) as err:
+        open_dataset(path, **kwargs)
+    message = str(err.value)
+    assert str(path) in message and expected in message and "fix:" in message
+
+
+def test_not_hdf5_and_truncated(tmp_path, good):
+    text = tmp_path / "notes.hdf5"
+    text.write_text("hello")
+    with pytest.raises(DatasetError, match="not a readable HDF5 file"):
+        open_dataset(text)
+    path, _ = good
+    truncated = tmp_path / "truncated.hdf5"
+    truncated.write_bytes(path.read_bytes()[: path.stat().st_size // 3])
+    with pytest.raises(DatasetError, match="truncated"):
+        open_dataset(truncated)
+    with pytest.raises(DatasetError, match="no such file"):
+        open_dataset(tmp_path / "absent.hdf5")
+
+
+def test_failed_write_leaves_nothing(tmp_path):
+    path = tmp_path / "out.hdf5"
+
+    def demos():
+        yield make_demo()
+        raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        write_dataset(path, demos(), ENV_ARGS)
+    assert not path.exists() and not path.with_name("out.hdf5.partial").exists()

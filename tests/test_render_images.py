@@ -1,0 +1,154 @@
+"""scripts/render_images.py on a real 2-demo file: output, input untouched, next_obs, resume after kill -9."""
+
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import h5py
+import numpy as np
+import pytest
+
+from conftest import ROOT, sha256
+from iris_vision.render.renderer import NOISE_THRESHOLD, RenderSpec, SceneRenderer, CorruptFrameError, frame_noise
+
+SCRIPT = str(ROOT / "scripts" / "render_images.py")
+
+
+def contents(path):
+    """Every dataset and attribute of a file, for equality checks."""
+    out = {}
+    with h5py.File(path, "r") as f:
+        def visit(name, obj):
+            out[name + "/@attrs"] = {k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in obj.attrs.items()}
+            if isinstance(obj, h5py.Dataset):
+                out[name] = obj[()]
+        f.visititems(visit)
+        out["/@attrs"] = dict(f.attrs)
+    return out
+
+
+def assert_same(a, b):
+    assert a.keys() == b.keys()
+    for k in a:
+        if isinstance(a[k], np.ndarray):
+            assert np.array_equal(a[k], b[k]), k
+        else:
+            assert a[k] == b[k], k
+
+
+@pytest.fixture(scope="module")
+def rendered(random_lift_file, tmp_path_factory):
+    import render_images
+
+    out = tmp_path_factory.mktemp("render") / "frames.hdf5"
+    before = sha256(random_lift_file)
+    assert render_images.main(["--dataset", str(random_lift_file), "--out", str(out), "--workers", "2", "--quiet"]) == 0
+    assert sha256(random_lift_file) == before, "the input file was modified"
+    return out
+
+
+def test_output_has_upright_frames_and_everything_else(random_lift_file, rendered):
+    with h5py.File(random_lift_file, "r") as fin, h5py.File(rendered, "r") as fout:
+        for name in ("demo_0", "demo_1"):
+            frames = fout[f"data/{name}/obs/frontview_image"]
+            n = len(fin[f"data/{name}/actions"])
+            assert frames.shape == (n, 128, 128, 3) and frames.dtype == np.uint8
+            assert frames[0][:20].mean() > frames[0][-20:].mean()  # wall on top, floor at the bottom
+            assert max(frame_noise(f) for f in frames[()]) < NOISE_THRESHOLD
+            assert not np.array_equal(frames[0], frames[-1]), "the arm moved; frames must differ"
+            for key in fin[f"data/{name}/obs"]:
+                assert np.array_equal(fin[f"data/{name}/obs/{key}"][()], fout[f"data/{name}/obs/{key}"][()])
+            assert fin[f"data/{name}"].attrs["model_file"] == fout[f"data/{name}"].attrs["model_file"]
+        assert fout["data"].attrs["env_args"] == fin["data"].attrs["env_args"]
+        assert list(fout["mask/valid"][()]) == [b"demo_1"]
+        assert "render_spec" in fout["data"].attrs
+
+
+def test_next_obs_images_and_second_render_matches(random_lift_file, rendered, tmp_path):
+    """A file with next_obs gets next_obs images: obs shifted by one, the last from playing the last action."""
+    import render_images
+
+    with_next = tmp_path / "with_next.hdf5"
+    with h5py.File(random_lift_file, "r") as fin, h5py.File(with_next, "w") as f:
+        for k in fin:
+            fin.copy(fin[k], f, name=k)
+        for name in ("demo_0", "demo_1"):
+            g = f[f"data/{name}"]
+            g.create_group("next_obs")
+            for key in g["obs"]:
+                g["next_obs"].create_dataset(key, data=np.roll(g["obs"][key][()], -1, axis=0))
+    out = tmp_path / "next.hdf5"
+    assert render_images.main(["--dataset", str(with_next), "--out", str(out), "--workers", "1", "--quiet"]) == 0
+    with h5py.File(out, "r") as f, h5py.File(rendered, "r") as ref:
+        obs = f["data/demo_0/obs/frontview_image"][()]
+        nxt = f["data/demo_0/next_obs/frontview_image"][()]
+        assert np.array_equal(nxt[:-1], obs[1:])
+        assert not np.array_equal(nxt[-1], obs[-1])
+        # One worker or two, same frames.
+        assert np.array_equal(obs, ref["data/demo_0/obs/frontview_image"][()])
+
+
+def test_resume_after_kill_gives_the_same_file(random_lift_file, rendered, tmp_path):
+    out = tmp_path / "resumed.hdf5"
+    parts = tmp_path / "resumed.hdf5.parts"
+    proc = subprocess.Popen([sys.executable, SCRIPT, "--dataset", str(random_lift_file), "--out", str(out),
+                             "--workers", "1", "--quiet"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.time() + 120
+    while not list(parts.glob("demo_*.npz")) and time.time() < deadline and proc.poll() is None:
+        time.sleep(0.05)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    assert not out.exists(), "a killed run must not leave a finished-looking output"
+    done = sorted(p.name for p in parts.glob("demo_*.npz"))
+    assert len(done) == 1, f"expected the kill to land after the first demo, found {done}"
+    result = subprocess.run([sys.executable, SCRIPT, "--dataset", str(random_lift_file), "--out", str(out), "--workers", "1",
+                             "--quiet"], capture_output=True, text=True, check=True)
+    assert "(1 this run)" in result.stdout
+    assert not parts.exists()
+    assert_same(contents(out), contents(rendered))
+
+
+def test_refuses_to_overwrite_input(random_lift_file):
+    import render_images
+
+    with pytest.raises(ValueError, match="never modified in place"):
+        render_images.main(["--dataset", str(random_lift_file), "--out", str(random_lift_file), "--quiet"])
+
+
+def test_bad_input_is_a_clear_error(tmp_path, capsys):
+    import render_images
+
+    bad = tmp_path / "bad.hdf5"
+    with h5py.File(bad, "w") as f:
+        f.create_group("data").attrs["env_args"] = '{"env_name": "Lift"}'
+        f["data"].create_group("demo_0").create_dataset("actions", data=np.zeros((3, 7)))
+    assert render_images.main(["--dataset", str(bad), "--out", str(tmp_path / "o.hdf5"), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "demo_0" in err and "'states'" in err and "fix:" in err
+
+
+def test_corrupt_read_back_is_rerendered_and_counted(lift_env_args):
+    """Simulate the driver's empty-buffer read-back once; the frame returned is the clean one."""
+    from iris_vision.envs.robosuite_env import RobosuiteEnv
+
+    env = RobosuiteEnv(lift_env_args)
+    renderer = SceneRenderer(env.model_xml(), RenderSpec())
+    renderer.sync(env.env.sim.model._model, env.env.sim.data._data)
+    clean = renderer.render()
+    real_draw, calls = renderer._draw, []
+
+    def flaky_draw():
+        calls.append(1)
+        frame = real_draw()
+        return np.random.default_rng(0).integers(0, 256, frame.shape, dtype=np.uint8) if len(calls) == 1 else frame
+
+    renderer._draw = flaky_draw
+    assert np.array_equal(renderer.render(), clean)
+    assert renderer.rerenders == 1
+    renderer._draw = lambda: np.random.default_rng(1).integers(0, 256, clean.shape, dtype=np.uint8)
+    with pytest.raises(CorruptFrameError):
+        renderer.render()
+    renderer.close()
+    env.close()
