@@ -66,7 +66,7 @@ CASES = {
     "image size": (lambda f: None, "images are 8x8, expected 128x128", {"image_keys": ["frontview_image"], "image_size": 128}),
     "image missing": (lambda f: f["data/demo_7/obs"].__delitem__("frontview_image"), "render_images.py", {"image_keys": ["frontview_image"]}),
     "bad env_args": (lambda f: f["data"].attrs.__setitem__("env_args", "{not json"), "env_args", {}),
-    "total mismatch": (lambda f: f["data"].attrs.__setitem__("total", 3), "'total' is 3", {}),
+    "total mismatch": (lambda f: f["data"].attrs.__setitem__("total", 3), "['total'] is 3", {}),
     "mask names missing demo": (lambda f: (f["mask"].__delitem__("valid"), f["mask"].create_dataset("valid", data=[b"demo_99"])),
                                 "mask/valid", {}),
 }

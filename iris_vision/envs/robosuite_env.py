@@ -101,7 +101,8 @@ def _robosuite_kwargs(env_args: dict) -> dict:
     env_cls = robosuite.environments.base.REGISTERED_ENVS.get(env_args["env_name"])
     if env_cls is None:
         raise ValueError(f"env_args names env {env_args['env_name']!r}, which robosuite {robosuite.__version__} lacks")
-    accepted = set(inspect.signature(env_cls.__init__).parameters)
+    # Subclasses such as PickPlaceCan pass **kwargs up: accept what any class in the chain names.
+    accepted = {name for cls in env_cls.__mro__ if "__init__" in vars(cls) for name in inspect.signature(cls.__init__).parameters}
     dropped = sorted(k for k in kwargs if k not in accepted)
     if dropped:
         log.warning("ignoring env_kwargs robosuite %s does not accept: %s", robosuite.__version__, dropped)
@@ -119,6 +120,9 @@ class RobosuiteEnv:
         self.env_args = env_args
         self.render_spec = render
         self.env = robosuite.make(env_args["env_name"], **_robosuite_kwargs(env_args))
+        # Read the XML now: MjModel.get_xml() saves MuJoCo's *last parsed* XML, process-wide, so
+        # after any other model is compiled (a render model, say) it would describe that one.
+        self._xml = self.env.sim.model.get_xml()
         self._renderer: SceneRenderer | None = None
         self._rendered_model = None  # the MjModel the renderer mirrors; replaced on a model reload
         self._loaded_xml: str | None = None
@@ -153,8 +157,9 @@ class RobosuiteEnv:
         self.env.sim.forward()
 
     def model_xml(self) -> str:
-        # sim.model's XML, not env.model's: the latter misses the Can task's visual target objects.
-        return self.env.sim.model.get_xml()
+        """The loaded model's MJCF (sim.model's, not env.model's: the latter misses the Can task's
+        visual target objects), as read right after it was loaded."""
+        return self._xml
 
     def reset_to(self, model_file: str | None, state: np.ndarray) -> None:
         """Load a stored model (if given and different from the loaded one) and set a stored state."""
@@ -164,6 +169,7 @@ class RobosuiteEnv:
                 self.env.reset_from_xml_string(xml)
                 self.env.sim.reset()
                 self._loaded_xml = xml
+                self._xml = self.env.sim.model.get_xml()
         self.set_state(state)
 
     # --- frames -----------------------------------------------------------------------------

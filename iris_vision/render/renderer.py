@@ -8,6 +8,7 @@ frame depends only on the state, whichever path produced it.
 
 from __future__ import annotations
 
+import atexit
 from dataclasses import dataclass
 
 import numpy as np
@@ -67,7 +68,18 @@ def _gl_context(size: int):
     if _GL_CONTEXT is None:
         _GL_CONTEXT = mujoco.GLContext(max(size, 640), max(size, 480))
         _GL_CONTEXT.make_current()
+        atexit.register(_free_gl_context)  # before interpreter teardown, when EGL can still be called
     return _GL_CONTEXT
+
+
+def _free_gl_context() -> None:
+    global _GL_CONTEXT
+    if _GL_CONTEXT is not None:
+        try:
+            _GL_CONTEXT.free()
+        except Exception:  # the EGL display may already be terminated at exit; nothing is left to free
+            _GL_CONTEXT._context = None  # keep GLContext.__del__ from trying again
+        _GL_CONTEXT = None
 
 
 class SceneRenderer:
