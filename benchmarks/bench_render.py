@@ -34,6 +34,8 @@ def baseline_loop(dataset: str, frames_out: str, camera: str, size: int) -> None
     import json
     import robosuite
 
+    from iris_vision.data.robomimic_hdf5 import demo_names
+
     with h5py.File(dataset, "r") as f:
         env_args = json.loads(f["data"].attrs["env_args"])
         kwargs = dict(env_args["env_kwargs"], has_offscreen_renderer=True, use_camera_obs=True,
@@ -41,7 +43,7 @@ def baseline_loop(dataset: str, frames_out: str, camera: str, size: int) -> None
         env = robosuite.make(env_args["env_name"], **kwargs)
         env.reset()
         frames = []
-        for name in sorted(f["data"], key=lambda n: int(n.split("_")[1])):
+        for name in demo_names(f):
             env.reset_from_xml_string(env.edit_model_xml(f["data"][name].attrs["model_file"]))
             for state in f["data"][name]["states"][()]:
                 env.sim.set_state_from_flattened(state)
@@ -83,9 +85,10 @@ def main() -> None:
                         "--workers", str(args.workers), "--camera", args.camera, "--size", str(args.size)])
         import h5py
 
+        from iris_vision.data.robomimic_hdf5 import demo_names
+
         with h5py.File(out, "r") as f:
-            names = sorted(f["data"], key=lambda s: int(s.split("_")[1]))
-            ours = np.concatenate([f["data"][k]["obs"][f"{args.camera}_image"][()] for k in names])
+            ours = np.concatenate([f["data"][k]["obs"][f"{args.camera}_image"][()] for k in demo_names(f)])
         base = np.load(ref)
     diff = ours.astype(np.float64) - base
     mse = float((diff**2).mean())

@@ -210,7 +210,7 @@ def _validate_demo(g, path, name, require_states, image_keys, image_size) -> int
 # ------------------------------------------------------------------------------------------------
 # Writing
 # ------------------------------------------------------------------------------------------------
-def write_demo(data: h5py.Group, name: str, demo: Demo, compress_images: bool = True) -> None:
+def write_demo(data: h5py.Group, name: str, demo: Demo) -> None:
     g = data.create_group(name)
     g.attrs["num_samples"] = len(demo)
     if demo.model_file is not None:
@@ -226,13 +226,13 @@ def write_demo(data: h5py.Group, name: str, demo: Demo, compress_images: bool = 
         if arrays is None:
             continue
         for k, v in arrays.items():
-            write_array(g, f"{sub}/{k}", v, compress_images)
+            write_array(g, f"{sub}/{k}", v)
 
 
-def write_array(g: h5py.Group, key: str, value: np.ndarray, compress_images: bool = True) -> None:
+def write_array(g: h5py.Group, key: str, value: np.ndarray) -> None:
     """Images (uint8, 4-D) are chunked per frame and gzip'd: static backgrounds compress well and
     random frame access stays cheap."""
-    if compress_images and value.dtype == np.uint8 and value.ndim == 4:
+    if value.dtype == np.uint8 and value.ndim == 4:
         g.create_dataset(key, data=value, chunks=(1, *value.shape[1:]), compression="gzip", compression_opts=4)
     else:
         g.create_dataset(key, data=value)
@@ -251,7 +251,6 @@ def write_dataset(
     demos: Iterable[Demo],
     env_args: dict,
     masks: dict[str, list[str]] | None = None,
-    attrs: dict | None = None,
 ) -> None:
     """Write a whole robomimic-layout file, atomically (a `.partial` file renamed when complete)."""
     with atomic_output(path) as tmp, h5py.File(tmp, "w") as f:
@@ -262,7 +261,5 @@ def write_dataset(
             total += len(demo)
         data.attrs["total"] = total
         data.attrs["env_args"] = json.dumps(env_args, sort_keys=True)
-        for k, v in (attrs or {}).items():
-            data.attrs[k] = v
         if masks:
             write_masks(f, masks)

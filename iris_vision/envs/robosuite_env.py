@@ -145,9 +145,6 @@ class RobosuiteEnv:
     def is_success(self) -> bool:
         return bool(self.env._check_success())
 
-    def observation(self) -> dict[str, np.ndarray]:
-        return self.env._get_observations(force_update=True)
-
     # --- states, robomimic style -----------------------------------------------------------
     def get_state(self) -> np.ndarray:
         return np.asarray(self.env.sim.get_state().flatten(), dtype=np.float64)

@@ -126,10 +126,6 @@ class SceneRenderer:
         self.model.site_rgba[:] = model.site_rgba
         self._forward_kinematics()
 
-    def set_qpos(self, qpos: np.ndarray) -> None:
-        self.data.qpos[:] = qpos
-        self._forward_kinematics()
-
     def _forward_kinematics(self) -> None:
         # Geom, site and camera poses are all a frame needs; no dynamics, no collisions.
         mujoco.mj_kinematics(self.model, self.data)
