@@ -35,6 +35,11 @@ def _env_for(backend: str) -> dict[str, str]:
     return {"MUJOCO_GL": backend, "PYOPENGL_PLATFORM": backend}
 
 
+def use_backend(backend: str) -> None:
+    """Set a backend already known to work (probed by a parent process) without probing again."""
+    os.environ.update(_env_for(backend))
+
+
 def probe(backend: str, timeout: float = 60.0) -> str | None:
     """Return None if `backend` can render here, else the reason it cannot."""
     env = {**os.environ, **_env_for(backend)}
@@ -56,6 +61,12 @@ def select_backend(requested: str = "auto") -> str:
     """
     if requested not in ("auto", *BACKENDS):
         raise ValueError(f"--backend must be one of auto, {', '.join(BACKENDS)}; got {requested!r}")
+    if "mujoco" in sys.modules and not os.environ.get("MUJOCO_GL"):
+        raise RenderBackendError(
+            "mujoco was imported before an off-screen GL backend was chosen, so it bound to its default "
+            "(glfw, which needs a display). Fix: import iris_vision (or call "
+            "iris_vision.gl_backend.select_backend()) before mujoco/robosuite, or set MUJOCO_GL=egl."
+        )
     if "mujoco" in sys.modules and os.environ.get("MUJOCO_GL"):
         current = os.environ["MUJOCO_GL"]
         if requested not in ("auto", current):
@@ -75,7 +86,7 @@ def select_backend(requested: str = "auto") -> str:
     for backend in candidates:
         reason = probe(backend)
         if reason is None:
-            os.environ.update(_env_for(backend))
+            use_backend(backend)
             return backend
         failures.append(f"  {backend}: {reason}")
     raise RenderBackendError(

@@ -2,7 +2,7 @@
 """Render camera frames for every state of a robomimic-layout dataset.
 
     python scripts/render_images.py --dataset IN.hdf5 --out OUT.hdf5 [--camera frontview] [--size 128]
-        [--workers N] [--backend auto|egl|osmesa] [--full-meshes] [--max-error-mm 1.5]
+        [--workers N] [--backend auto|egl|osmesa] [--full-meshes] [--max-error-mm 2.0]
 
 Writes obs/<camera>_image (N, size, size, 3) uint8, upright (and next_obs/... where IN has next_obs),
 plus everything else of IN, to OUT. IN is never modified. Rerun the same command to resume.
@@ -24,7 +24,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="render processes (default: one per core)")
     p.add_argument("--backend", default="auto", choices=["auto", "egl", "osmesa"])
     p.add_argument("--full-meshes", action="store_true", help="render the original visual meshes (slower; no simplification)")
-    p.add_argument("--max-error-mm", type=float, default=1.5,
+    p.add_argument("--max-error-mm", type=float, default=2.0,
                    help="how far (95th percentile, mm) a simplified visual mesh may stray from the original")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     args = p.parse_args(argv)

@@ -96,12 +96,12 @@ def test_resume_after_kill_gives_the_same_file(random_lift_file, rendered, tmp_p
     proc = subprocess.Popen([sys.executable, SCRIPT, "--dataset", str(random_lift_file), "--out", str(out),
                              "--workers", "1", "--quiet"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     deadline = time.time() + 120
-    while not list(parts.glob("demo_*.npz")) and time.time() < deadline and proc.poll() is None:
+    while not list(parts.glob("demo_*.h5")) and time.time() < deadline and proc.poll() is None:
         time.sleep(0.05)
     os.kill(proc.pid, signal.SIGKILL)
     proc.wait()
     assert not out.exists(), "a killed run must not leave a finished-looking output"
-    done = sorted(p.name for p in parts.glob("demo_*.npz"))
+    done = sorted(p.name for p in parts.glob("demo_*.h5"))
     assert len(done) == 1, f"expected the kill to land after the first demo, found {done}"
     result = subprocess.run([sys.executable, SCRIPT, "--dataset", str(random_lift_file), "--out", str(out), "--workers", "1",
                              "--quiet"], capture_output=True, text=True, check=True)

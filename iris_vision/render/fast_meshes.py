@@ -25,22 +25,24 @@ ensure_backend()  # MUJOCO_GL must be set before mujoco is imported
 
 import mujoco  # noqa: E402
 
-_CACHE_VERSION = "1"
+_CACHE_VERSION = "5"
 
 
 @dataclass(frozen=True)
 class MeshQuality:
     """How far a simplified mesh may stray from the original: `percentile` % of its source vertices
     stay within `max_error_mm` of the simplified surface (the maximum is ruled by a few stray
-    vertices that no one sees). Each mesh gets the smallest triangle budget on
-    `LADDER` that keeps this (measured: the arm links lose little at 5 %, the large pedestal
-    visibly collapses there). Meshes of at most `min_faces` triangles are left alone."""
+    vertices that no one sees). Each mesh gets the fewest triangles, among edge-collapse results at
+    the `LADDER` fractions (of the mesh itself, and for open triangle soups also of copies welded on
+    `CLUSTER_MM` grids), that keeps this. Measured: the arm links lose little at 5 %; the pedestal,
+    a soup, needs welding. Meshes of at most `min_faces` triangles are left alone."""
 
-    max_error_mm: float = 1.5
+    max_error_mm: float = 2.0
     min_faces: int = 400
     percentile: float = 95.0
 
-    LADDER = (0.03, 0.05, 0.08, 0.12, 0.2, 0.3, 0.5)
+    LADDER = (0.03, 0.05, 0.08, 0.12, 0.2, 0.3, 0.5, 1.0)
+    CLUSTER_MM = (2.0, 4.0, 6.0)
 
 
 def cache_dir() -> Path:
@@ -113,13 +115,16 @@ def _point_triangle_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.
 
 
 def surface_deviation(
-    points: np.ndarray, verts: np.ndarray, faces: np.ndarray, percentile: float = 100.0, candidates: int = 32
+    points: np.ndarray, verts: np.ndarray, faces: np.ndarray, percentile: float = 100.0, candidates: int = 16,
+    max_points: int = 3000,
 ) -> float:
-    """A percentile (100: the largest) of the distances (model units) from `points` to the surface
-    (verts, faces). Each point is tested against the triangles with the nearest centroids, which
-    can only over-estimate."""
+    """A percentile (100: the largest) of the distances (model units) from `points` (a fixed
+    subsample of at most `max_points`) to the surface (verts, faces). Each point is tested against
+    the triangles with the nearest centroids, which can only over-estimate."""
     from scipy.spatial import cKDTree
 
+    if len(points) > max_points:
+        points = points[np.random.default_rng(0).choice(len(points), max_points, replace=False)]
     tri = verts[faces]
     k = min(candidates, len(faces))
     _, idx = cKDTree(tri.mean(axis=1)).query(points, k=k)
@@ -128,6 +133,27 @@ def surface_deviation(
     t = tri[idx.reshape(-1)]
     d = _point_triangle_distance(p, t[:, 0], t[:, 1], t[:, 2]).reshape(len(points), k)
     return float(np.percentile(d.min(axis=1), percentile))
+
+
+def boundary_fraction(faces: np.ndarray) -> float:
+    """Share of a mesh's edges that belong to one triangle only (0 for a closed surface)."""
+    edges = np.sort(np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]]), axis=1)
+    _, counts = np.unique(edges, axis=0, return_counts=True)
+    return float((counts == 1).mean())
+
+
+def cluster_vertices(verts: np.ndarray, faces: np.ndarray, cell: float) -> tuple[np.ndarray, np.ndarray]:
+    """Weld vertices that share a `cell`-sized grid voxel (at their mean), dropping the faces that
+    collapse and the duplicates that result."""
+    _, cid, counts = np.unique(np.floor(verts / cell).astype(np.int64), axis=0, return_inverse=True, return_counts=True)
+    cid = cid.reshape(-1)
+    welded = np.zeros((len(counts), 3))
+    np.add.at(welded, cid, verts)
+    welded /= counts[:, None]
+    f = cid[faces]
+    f = f[(f[:, 0] != f[:, 1]) & (f[:, 1] != f[:, 2]) & (f[:, 0] != f[:, 2])]
+    _, first = np.unique(np.sort(f, axis=1), axis=0, return_index=True)
+    return welded, f[np.sort(first)]
 
 
 def simplify_mesh(src: Path, dst: Path, quality: MeshQuality) -> int:
@@ -142,12 +168,22 @@ def simplify_mesh(src: Path, dst: Path, quality: MeshQuality) -> int:
     merged_faces = inverse[faces]
     new_v, new_f = uniq, merged_faces
     if len(faces) > quality.min_faces:
-        for keep in quality.LADDER:
-            v, f = fast_simplification.simplify(
-                uniq.astype(np.float32), merged_faces.astype(np.int32), target_reduction=1.0 - keep
-            )
-            v, f = np.asarray(v, np.float64), np.asarray(f, np.int64)
-            if len(f) and surface_deviation(uniq, v, f, quality.percentile) * 1000 <= quality.max_error_mm:
+        bases = [(uniq, merged_faces)]
+        if boundary_fraction(merged_faces) > 0.1:
+            # Edge collapse respects open boundaries, so a CAD triangle soup (the robot pedestal: 15k
+            # boundary edges) hardly simplifies; welding its vertices on a grid first lets it.
+            bases += [cluster_vertices(uniq, merged_faces, mm / 1000) for mm in quality.CLUSTER_MM]
+        candidates = []
+        for base_v, base_f in bases:
+            for keep in quality.LADDER:
+                v, f = fast_simplification.simplify(
+                    base_v.astype(np.float32), base_f.astype(np.int32), target_reduction=1.0 - keep
+                )
+                if 0 < len(f) < len(merged_faces):
+                    candidates.append((np.asarray(v, np.float64), np.asarray(f, np.int64)))
+        # Fewest triangles first; the first within tolerance wins.
+        for v, f in sorted(candidates, key=lambda c: len(c[1])):
+            if surface_deviation(uniq, v, f, quality.percentile) * 1000 <= quality.max_error_mm:
                 new_v, new_f = v, f
                 break
 

@@ -2,7 +2,7 @@
 
 Each worker process keeps one environment and one GL context for its whole life
 (`hard_reset=False`, no context rebuilds: that is where corrupt read-backs were seen). A finished
-demo's frames are saved to `OUT.parts/<demo>.npz` under a temporary name and renamed, so an
+demo's frames are saved, compressed, to `OUT.parts/<demo>.h5` under a temporary name and renamed, so an
 interrupted run (Ctrl-C, kill -9) redoes no finished demo; when all demos are done the output
 file is assembled under `OUT.partial` and renamed to OUT. The input file is only ever read.
 """
@@ -55,9 +55,9 @@ _worker: dict = {}
 def _init_worker(src: str, spec: RenderSpec, backend: str, threads: int | None, progress) -> None:
     if threads is not None:
         os.environ.setdefault("LP_NUM_THREADS", str(threads))  # llvmpipe rasteriser threads
-    from iris_vision.gl_backend import select_backend
+    from iris_vision.gl_backend import use_backend
 
-    select_backend(backend)
+    use_backend(backend)  # the parent probed it
     _worker.update(src=src, spec=spec, progress=progress, env=None)
 
 
@@ -70,7 +70,7 @@ def _worker_env(env_args: dict):
 
 
 def _render_demo(name: str, out_dir: str) -> tuple[str, int, int]:
-    """Render one demo to `out_dir/<name>.npz`; return (name, frames, re-renders)."""
+    """Render one demo to `out_dir/<name>.h5`; return (name, frames, re-renders)."""
     with h5py.File(_worker["src"], "r") as f:
         env_args = json.loads(f["data"].attrs["env_args"])
         g = f["data"][name]
@@ -95,9 +95,12 @@ def _render_demo(name: str, out_dir: str) -> tuple[str, int, int]:
         arrays["next_obs"] = np.concatenate([frames[1:], env.render()[None]], axis=0)
     if _worker["progress"] is not None:
         _worker["progress"].put(len(states) % PROGRESS_EVERY)
-    final = Path(out_dir) / f"{name}.npz"
-    tmp = final.with_name(f"{name}.{os.getpid()}.tmp.npz")
-    np.savez(tmp, **arrays)
+    # Compressed here, in parallel; assembly then copies the compressed chunks as they are.
+    final = Path(out_dir) / f"{name}.h5"
+    tmp = final.with_name(f"{name}.{os.getpid()}.tmp")
+    with h5py.File(tmp, "w") as part:
+        for member, images in arrays.items():
+            write_array(part, member, images)
     os.replace(tmp, final)
     return name, len(states), env.rerenders - before
 
@@ -137,7 +140,7 @@ def render_dataset(
     parts = parts_dir(out)
     stat = src.stat()
     _check_parts_match(parts, {"src": str(src), "src_size": stat.st_size, "src_mtime": stat.st_mtime_ns, "spec": spec.to_dict()})
-    todo = [n for n in names if not (parts / f"{n}.npz").exists()]
+    todo = [n for n in names if not (parts / f"{n}.h5").exists()]
     todo.sort(key=lambda n: -lengths[n])  # longest first balances the workers
 
     start = time.time()
@@ -216,6 +219,6 @@ def _assemble(src: Path, out: Path, parts: Path, names: list[str], spec: RenderS
                             g_in.copy(g_in[member][k], sub, name=k)
                 else:
                     g_in.copy(g_in[member], g_out, name=member)
-            with np.load(parts / f"{name}.npz") as frames:
-                for member in frames.files:
-                    write_array(g_out.require_group(member), key, frames[member])
+            with h5py.File(parts / f"{name}.h5", "r") as part:
+                for member in part:
+                    part.copy(part[member], g_out.require_group(member), name=key)

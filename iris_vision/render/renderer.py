@@ -37,7 +37,7 @@ class RenderSpec:
     camera: str = "frontview"
     size: int = 128
     fast: bool = True
-    max_error_mm: float = 1.5
+    max_error_mm: float = 2.0
     min_faces: int = 400
 
     @property
