@@ -1,7 +1,10 @@
 #!/usr/bin/env python
 """Dataset rendering speed: robosuite's default per-frame loop against scripts/render_images.py.
 
-    python benchmarks/bench_render.py [--task lift] [--demos 6] [--steps 150] [--workers 2]
+    python benchmarks/bench_render.py [--task lift] [--demos 4] [--steps 600] [--workers 2]
+
+The default size is Lift-like (the paper's Lift demos average 622 steps); start-up, ~3 s per
+process, weighs more on smaller runs (--demos 6 --steps 150 shows it).
 
 Both sides run as whole processes on the same states (a random-policy dataset made first), so
 start-up, imports and mesh simplification count. The baseline is what robomimic's
@@ -61,8 +64,8 @@ def timed(cmd: list[str], env: dict | None = None) -> float:
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--task", default="lift")
-    p.add_argument("--demos", type=int, default=6)
-    p.add_argument("--steps", type=int, default=150)
+    p.add_argument("--demos", type=int, default=4)
+    p.add_argument("--steps", type=int, default=600)
     p.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     p.add_argument("--camera", default="frontview")
     p.add_argument("--size", type=int, default=128)
@@ -77,9 +80,12 @@ def main() -> None:
         subprocess.run([py, str(ROOT / "scripts/collect_demos.py"), "--task", args.task, "--num-demos", str(args.demos),
                         "--steps", str(args.steps), "--out", src], check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         n = args.demos * args.steps
-        # Simplified meshes are made once per machine and cached; time the steady state, not that.
-        subprocess.run([py, str(ROOT / "scripts/render_images.py"), "--dataset", src, "--out", f"{tmp}/warm.hdf5", "--quiet",
-                        "--workers", "1"], check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        # Simplified meshes are made once per machine and cached: warm the cache on a tiny file first.
+        quiet = dict(check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        subprocess.run([py, str(ROOT / "scripts/collect_demos.py"), "--task", args.task, "--num-demos", "1", "--steps", "2",
+                        "--out", f"{tmp}/tiny.hdf5"], **quiet)
+        subprocess.run([py, str(ROOT / "scripts/render_images.py"), "--dataset", f"{tmp}/tiny.hdf5", "--out", f"{tmp}/warm.hdf5",
+                        "--quiet", "--workers", "1", "--camera", args.camera, "--size", str(args.size)], **quiet)
         t_base = timed([py, __file__, "--baseline-loop", src, ref, "--camera", args.camera, "--size", str(args.size)])
         t_ours = timed([py, str(ROOT / "scripts/render_images.py"), "--dataset", src, "--out", out, "--quiet",
                         "--workers", str(args.workers), "--camera", args.camera, "--size", str(args.size)])

@@ -90,8 +90,10 @@ class SceneRenderer:
         self.rerenders = 0
         render_xml = simplify_model_xml(xml, spec.quality) if spec.fast else xml
         self.model = mujoco.MjModel.from_xml_string(render_xml)
-        self.model.vis.global_.offwidth = max(self.model.vis.global_.offwidth, spec.size)
-        self.model.vis.global_.offheight = max(self.model.vis.global_.offheight, spec.size)
+        # An off-screen buffer of exactly the frame's size: robosuite's 640x480 default makes llvmpipe
+        # clear and resolve 19x the samples each frame, for bit-identical pixels (measured: -25 % time).
+        self.model.vis.global_.offwidth = spec.size
+        self.model.vis.global_.offheight = spec.size
         self.data = mujoco.MjData(self.model)
         cam_id = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_CAMERA, spec.camera)
         if cam_id < 0:
