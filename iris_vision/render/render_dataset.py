@@ -173,7 +173,10 @@ def _render_in_pool(src: Path, parts: Path, spec: RenderSpec, backend: str, todo
     # Spawned, not forked: a forked child would inherit the parent's GL/EGL state.
     ctx = mp.get_context("spawn")
     ticks = ctx.Queue()
-    threads = max(1, (os.cpu_count() or 1) // workers)
+    # llvmpipe rasteriser threads per worker; with a core or less each, 0 (rasterise in the calling
+    # thread) measured ~3 % faster than 1, which oversubscribes the cores.
+    cores = (os.cpu_count() or 1) // workers
+    threads = cores if cores > 1 else 0
     rerenders = 0
     with ctx.Pool(workers, initializer=_init_worker, initargs=(str(src), spec, backend, threads, ticks)) as pool:
         pending = [pool.apply_async(_render_demo, (n, str(parts))) for n in todo]
