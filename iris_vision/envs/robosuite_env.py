@@ -88,8 +88,7 @@ def _robosuite_kwargs(env_args: dict) -> dict:
         from robosuite.controllers import load_composite_controller_config
 
         ctrl = load_composite_controller_config(controller="BASIC", robot=robots[0])
-    elif "body_parts" not in ctrl and "body_parts_controller_configs" not in ctrl:
-        ctrl = refactor_composite_controller_config(ctrl, robots[0], ["right"])
+    ctrl = refactor_composite_controller_config(ctrl, robots[0], ["right"])  # no-op on 1.5 configs
     kwargs["controller_configs"] = ctrl
     kwargs.update(
         has_renderer=False,
