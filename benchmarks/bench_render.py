@@ -7,10 +7,12 @@ The default size is Lift-like (the paper's Lift demos average 622 steps); start-
 process, weighs more on smaller runs (--demos 6 --steps 150 shows it).
 
 Both sides run as whole processes on the same states (a random-policy dataset made first), so
-start-up, imports and mesh simplification count. The baseline is what robomimic's
-dataset_states_to_obs does per frame: set the state in a camera-enabled robosuite env, forward,
-render with robosuite's renderer. Prints frames/s of each, the ratio, and PSNR / mean abs diff of
-our frames against the baseline's (full meshes).
+start-up and imports count (the one-time mesh simplification is cached beforehand). The baseline
+is what robomimic's dataset_states_to_obs does per frame: set the state in a camera-enabled
+robosuite env, forward, and compute robosuite's observations, which render the camera
+(`--baseline render` calls only sim.render instead: a leaner loop, measured ~6 % faster).
+Prints frames/s of each, the ratio, and PSNR / mean abs diff of our frames against the
+baseline's (full meshes).
 """
 
 from __future__ import annotations
@@ -28,17 +30,21 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def baseline_loop(dataset: str, frames_out: str, camera: str, size: int) -> None:
-    """robosuite's default loop, in this process: one env with robosuite's own off-screen renderer."""
+def baseline_loop(dataset: str, frames_out: str, camera: str, size: int, mode: str) -> None:
+    """robosuite's default loop, as robomimic's dataset_states_to_obs runs it: one env with robosuite's
+    own off-screen renderer and camera observations; per frame set the state, forward, and read the
+    observations (robosuite renders the camera there). Frames are flipped upright, as ours are."""
     from iris_vision.gl_backend import ensure_backend
 
     ensure_backend()
-    import h5py
     import json
+
+    import h5py
     import robosuite
 
     from iris_vision.data.robomimic_hdf5 import demo_names
 
+    key = f"{camera}_image"
     with h5py.File(dataset, "r") as f:
         env_args = json.loads(f["data"].attrs["env_args"])
         kwargs = dict(env_args["env_kwargs"], has_offscreen_renderer=True, use_camera_obs=True,
@@ -51,7 +57,11 @@ def baseline_loop(dataset: str, frames_out: str, camera: str, size: int) -> None
             for state in f["data"][name]["states"][()]:
                 env.sim.set_state_from_flattened(state)
                 env.sim.forward()
-                frames.append(env.sim.render(width=size, height=size, camera_name=camera)[::-1])
+                if mode == "observations":
+                    frame = env._get_observations(force_update=True)[key]
+                else:
+                    frame = env.sim.render(width=size, height=size, camera_name=camera)
+                frames.append(frame[::-1])
     np.save(frames_out, np.stack(frames))
 
 
@@ -69,24 +79,26 @@ def main() -> None:
     p.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     p.add_argument("--camera", default="frontview")
     p.add_argument("--size", type=int, default=128)
+    p.add_argument("--baseline", default="observations", choices=["observations", "render"])
     p.add_argument("--baseline-loop", nargs=2, metavar=("DATASET", "FRAMES_NPY"), help=argparse.SUPPRESS)
     args = p.parse_args()
     if args.baseline_loop:
-        return baseline_loop(*args.baseline_loop, args.camera, args.size)
+        return baseline_loop(*args.baseline_loop, args.camera, args.size, args.baseline)
 
     py = sys.executable
+    quiet = dict(check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     with tempfile.TemporaryDirectory() as tmp:
         src, out, ref = f"{tmp}/states.hdf5", f"{tmp}/frames.hdf5", f"{tmp}/baseline.npy"
         subprocess.run([py, str(ROOT / "scripts/collect_demos.py"), "--task", args.task, "--num-demos", str(args.demos),
-                        "--steps", str(args.steps), "--out", src], check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+                        "--steps", str(args.steps), "--out", src], **quiet)
         n = args.demos * args.steps
         # Simplified meshes are made once per machine and cached: warm the cache on a tiny file first.
-        quiet = dict(check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         subprocess.run([py, str(ROOT / "scripts/collect_demos.py"), "--task", args.task, "--num-demos", "1", "--steps", "2",
                         "--out", f"{tmp}/tiny.hdf5"], **quiet)
         subprocess.run([py, str(ROOT / "scripts/render_images.py"), "--dataset", f"{tmp}/tiny.hdf5", "--out", f"{tmp}/warm.hdf5",
                         "--quiet", "--workers", "1", "--camera", args.camera, "--size", str(args.size)], **quiet)
-        t_base = timed([py, __file__, "--baseline-loop", src, ref, "--camera", args.camera, "--size", str(args.size)])
+        t_base = timed([py, __file__, "--baseline-loop", src, ref, "--camera", args.camera, "--size", str(args.size),
+                        "--baseline", args.baseline])
         t_ours = timed([py, str(ROOT / "scripts/render_images.py"), "--dataset", src, "--out", out, "--quiet",
                         "--workers", str(args.workers), "--camera", args.camera, "--size", str(args.size)])
         import h5py
@@ -100,7 +112,7 @@ def main() -> None:
     mse = float((diff**2).mean())
     psnr = 10 * np.log10(255**2 / mse) if mse > 0 else float("inf")
     print(f"{args.task}, {n} frames at {args.size}x{args.size} ({args.demos} demos x {args.steps}), whole processes:")
-    print(f"  robosuite default loop : {n / t_base:6.1f} frames/s  ({t_base:.1f} s)")
+    print(f"  robosuite loop ({args.baseline[:3]}) : {n / t_base:6.1f} frames/s  ({t_base:.1f} s)")
     print(f"  render_images.py ({args.workers} w) : {n / t_ours:6.1f} frames/s  ({t_ours:.1f} s)")
     print(f"  ratio                  : {t_base / t_ours:6.2f}x")
     print(f"  ours vs baseline frames: PSNR {psnr:.1f} dB, mean |diff| {np.abs(diff).mean():.3f} grey levels, max {np.abs(diff).max():.0f}")

@@ -23,10 +23,10 @@ def robosuite_camera_frame(env: RobosuiteEnv, spec: RenderSpec) -> np.ndarray:
     return frame
 
 
-@pytest.mark.parametrize("task", ["lift", "can"])
-def test_frames_are_upright_and_non_trivial(task):
+@pytest.mark.parametrize("task, robot", [("lift", "Panda"), ("can", "Panda"), ("lift", "Sawyer")])
+def test_frames_are_upright_and_non_trivial(task, robot):
     spec = RenderSpec(fast=False)
-    env = RobosuiteEnv(make_env_args(task), render=spec)
+    env = RobosuiteEnv(make_env_args(task, robot=robot), render=spec)
     env.reset(seed=0)
     frame = env.render()
     assert frame.shape == (128, 128, 3) and frame.dtype == np.uint8
