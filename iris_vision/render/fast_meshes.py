@@ -156,10 +156,39 @@ def cluster_vertices(verts: np.ndarray, faces: np.ndarray, cell: float) -> tuple
     return welded, f[np.sort(first)]
 
 
+def _transfer_normals(
+    src_v: np.ndarray, src_f: np.ndarray, src_normal: np.ndarray, new_v: np.ndarray, new_f: np.ndarray
+) -> np.ndarray:
+    """Per-corner normals (3F, 3) for the simplified mesh (new_v, new_f), taken from the source
+    mesh (src_v, src_f) whose corners carry `src_normal` (3F_src, 3)."""
+    from scipy.spatial import cKDTree
+
+    # Each new corner takes, among the source normals at its nearest source position, the one
+    # best aligned with its new face: smooth regions stay smooth, creases stay sharp.
+    src_corners = src_f.reshape(-1)
+    # slots[v] lists the source corners at vertex v (padded with -1).
+    order = np.argsort(src_corners, kind="stable")
+    starts = np.searchsorted(src_corners[order], np.arange(len(src_v)))
+    counts = np.bincount(src_corners, minlength=len(src_v))
+    width = int(counts.max())
+    slots = np.full((len(src_v), width), -1, dtype=np.int64)
+    rank = np.arange(len(order)) - starts[src_corners[order]]
+    slots[src_corners[order], rank] = order
+
+    _, nearest = cKDTree(src_v).query(new_v)
+    tri = new_v[new_f]
+    face_n = _unit(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]))
+    cand = slots[nearest[new_f]]  # (F, 3, width) source corners
+    cand_n = np.where((cand >= 0)[..., None], src_normal[np.maximum(cand, 0)], 0.0)
+    score = np.einsum("fcwk,fk->fcw", cand_n, face_n)
+    score[cand < 0] = -np.inf
+    best = np.take_along_axis(cand_n, score.argmax(-1)[..., None, None].repeat(3, -1), axis=2)[:, :, 0]
+    return _unit(best.reshape(-1, 3))
+
+
 def simplify_mesh(src: Path, dst: Path, quality: MeshQuality) -> int:
     """Write a simplified copy of `src` to `dst` (OBJ); return its triangle count."""
     import fast_simplification
-    from scipy.spatial import cKDTree
 
     verts, faces, normals, corner_normals = _read_any(src)
     # OBJ exporters duplicate vertices per face corner; merge them so the mesh is connected.
@@ -191,27 +220,7 @@ def simplify_mesh(src: Path, dst: Path, quality: MeshQuality) -> int:
     if normals is None:
         lines += [f"f {a + 1} {b + 1} {c + 1}" for a, b, c in new_f]
     else:
-        # Each new corner takes, among the source normals at its nearest source position, the one
-        # best aligned with its new face: smooth regions stay smooth, creases stay sharp.
-        src_merged = merged_faces.reshape(-1)
-        src_normal = _unit(normals[corner_normals.reshape(-1)])
-        order = np.argsort(src_merged, kind="stable")
-        starts = np.searchsorted(src_merged[order], np.arange(len(uniq)))
-        counts = np.bincount(src_merged, minlength=len(uniq))
-        width = int(counts.max())
-        slots = np.full((len(uniq), width), -1, dtype=np.int64)
-        rank = np.arange(len(order)) - starts[src_merged[order]]
-        slots[src_merged[order], rank] = order
-
-        _, nearest = cKDTree(uniq).query(new_v)
-        tri = new_v[new_f]
-        face_n = _unit(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]))
-        cand = slots[nearest[new_f]]  # (F, 3, width) source corners
-        cand_n = np.where((cand >= 0)[..., None], src_normal[np.maximum(cand, 0)], 0.0)
-        score = np.einsum("fcwk,fk->fcw", cand_n, face_n)
-        score[cand < 0] = -np.inf
-        best = np.take_along_axis(cand_n, score.argmax(-1)[..., None, None].repeat(3, -1), axis=2)[:, :, 0]
-        out_n = _unit(best.reshape(-1, 3))
+        out_n = _transfer_normals(uniq, merged_faces, _unit(normals[corner_normals.reshape(-1)]), new_v, new_f)
         lines += [f"vn {x:.6f} {y:.6f} {z:.6f}" for x, y, z in out_n]
         lines += [f"f {a + 1}//{3 * i + 1} {b + 1}//{3 * i + 2} {c + 1}//{3 * i + 3}" for i, (a, b, c) in enumerate(new_f)]
 
