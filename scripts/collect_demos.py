@@ -1,42 +1,49 @@
 #!/usr/bin/env python
 """Collect demonstrations into a robomimic-layout HDF5 file.
 
-    python scripts/collect_demos.py --task lift --num-demos 2 --steps 40 --policy random --out demos.hdf5
+    python scripts/collect_demos.py --task {lift,can,graph_reach} [--num-demos N] --out OUT.hdf5
+        [--robot Panda] [--seed S] [--workers W] [--policy scripted|random]
 
---policy random: a smoothed random policy (real trajectories, not task solutions): for tests and
-a quick pipeline check. Stores states, actions, rewards, dones, low-dim obs, model_file, env_args.
+--policy scripted (default): goal-reaching, suboptimal, multimodal demonstrators; only demos that
+reach the goal are kept, each ending at its first success. Defaults mirror the IRIS paper: Lift 137
+demos, Graph Reach 250 (Can: 225, once its demonstrator exists). --policy random: smoothed random
+actions (robosuite tasks), for tests and pipeline checks. Same seed, same file; rerun an
+interrupted command to resume.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 
-from tqdm import tqdm
+DEFAULT_DEMOS = {"lift": 137, "can": 225, "graph_reach": 250}
 
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--task", default="lift", choices=["lift", "can"])
+    p.add_argument("--task", default="lift", choices=sorted(DEFAULT_DEMOS))
     p.add_argument("--robot", default="Panda", choices=["Panda", "Sawyer"])
-    p.add_argument("--num-demos", type=int, default=2)
-    p.add_argument("--steps", type=int, default=40, help="steps per random demo")
-    p.add_argument("--policy", default="random", choices=["random"])
+    p.add_argument("--num-demos", type=int, default=None, help="default: the paper's dataset size for the task")
+    p.add_argument("--policy", default="scripted", choices=["scripted", "random"])
+    p.add_argument("--steps", type=int, default=40, help="steps per random-policy demo")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--workers", type=int, default=os.cpu_count() or 1)
+    p.add_argument("--quiet", action="store_true")
     p.add_argument("--out", required=True)
     args = p.parse_args(argv)
 
-    from iris_vision.data.collect_random import random_demo
-    from iris_vision.data.robomimic_hdf5 import write_dataset
-    from iris_vision.envs.robosuite_env import RobosuiteEnv, make_env_args
+    from iris_vision.data.collect import CollectSpec, collect
 
-    env_args = make_env_args(args.task, robot=args.robot)
-    env = RobosuiteEnv(env_args)
-    demos = [random_demo(env, args.steps, seed=args.seed + i) for i in tqdm(range(args.num_demos), desc="collect", unit="demo")]
-    names = [f"demo_{i}" for i in range(len(demos))]
-    masks = {"train": names[:-1], "valid": names[-1:]} if len(names) > 1 else {"train": names}
-    write_dataset(args.out, demos, env_args, masks=masks)
-    print(f"wrote {len(demos)} demos ({sum(len(d) for d in demos)} transitions) to {args.out}")
+    spec = CollectSpec(task=args.task, policy=args.policy, robot=args.robot, seed=args.seed, random_steps=args.steps)
+    num = args.num_demos or DEFAULT_DEMOS[args.task]
+    try:
+        report = collect(spec, num, args.out, workers=args.workers, progress=not args.quiet)
+    except (NotImplementedError, ValueError, RuntimeError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    print(f"wrote {report.kept} demos ({report.transitions} transitions) to {args.out}; "
+          f"demonstrator success rate {report.kept}/{report.attempted} = {100 * report.success_rate:.0f} %")
     return 0
 
 

@@ -7,6 +7,7 @@ frame of one state agree.
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import inspect
 import json
@@ -108,17 +109,32 @@ def _robosuite_kwargs(env_args: dict) -> dict:
     return {k: v for k, v in kwargs.items() if k in accepted}
 
 
+@contextlib.contextmanager
+def _seeded_default_rng(seed: int):
+    """robosuite draws some model parameters (Lift's cube size, for one) from
+    `np.random.default_rng()` with no seed while building the model. Make those draws come from
+    `seed`, so that every environment built from the same env_args is the same model."""
+    original = np.random.default_rng
+    seeds = np.random.SeedSequence(seed)
+    np.random.default_rng = lambda s=None: original(seeds.spawn(1)[0] if s is None else s)
+    try:
+        yield
+    finally:
+        np.random.default_rng = original
+
+
 class RobosuiteEnv:
     """A robosuite task with flattened-state access, robomimic-style resets and upright frames."""
 
-    def __init__(self, env_args: dict, render: RenderSpec | None = None):
+    def __init__(self, env_args: dict, render: RenderSpec | None = None, model_seed: int = 0):
         import robosuite
 
         if env_args.get("type", ROBOSUITE_ENV_TYPE) != ROBOSUITE_ENV_TYPE:
             raise ValueError(f"env_args type {env_args.get('type')} is not robosuite (type {ROBOSUITE_ENV_TYPE})")
         self.env_args = env_args
         self.render_spec = render
-        self.env = robosuite.make(env_args["env_name"], **_robosuite_kwargs(env_args))
+        with _seeded_default_rng(model_seed):
+            self.env = robosuite.make(env_args["env_name"], **_robosuite_kwargs(env_args))
         # Read the XML now: MjModel.get_xml() saves MuJoCo's *last parsed* XML, process-wide, so
         # after any other model is compiled (a render model, say) it would describe that one.
         self._xml = self.env.sim.model.get_xml()

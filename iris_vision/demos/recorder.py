@@ -1,0 +1,49 @@
+"""Records a scripted demonstrator's steps in robomimic's layout and stops it at the first success."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from iris_vision.data.robomimic_hdf5 import Demo
+
+
+class Succeeded(Exception):
+    """Raised by `Recorder.step` on the step the task is solved: demos end at first success."""
+
+
+class TimedOut(Exception):
+    pass
+
+
+class Recorder:
+    def __init__(self, env, max_steps: int):
+        self.env = env
+        self.max_steps = max_steps
+        self.states, self.actions, self.obs = [], [], []
+        self.last_obs = None
+
+    def start(self, obs: dict[str, np.ndarray]) -> None:
+        self.last_obs = {k: np.asarray(v) for k, v in obs.items() if not k.endswith("_image")}
+
+    def step(self, action: np.ndarray) -> dict[str, np.ndarray]:
+        if len(self.actions) >= self.max_steps:
+            raise TimedOut
+        action = np.clip(np.asarray(action, np.float64), -1, 1)
+        self.states.append(self.env.get_state())
+        self.obs.append(self.last_obs)
+        obs, _, success, _ = self.env.step(action)
+        self.actions.append(action)
+        self.start(obs)
+        if success:
+            raise Succeeded
+        return self.last_obs
+
+    def demo(self, model_file: str | None, attrs: dict) -> Demo:
+        n = len(self.actions)
+        rewards = np.zeros(n)
+        rewards[-1] = 1.0  # sparse: 1 on the success step, which is the last
+        return Demo(
+            actions=np.asarray(self.actions), rewards=rewards, dones=rewards.astype(np.int64),
+            states=np.asarray(self.states), obs={k: np.stack([o[k] for o in self.obs]) for k in self.obs[0]},
+            model_file=model_file, attrs=attrs,
+        )
