@@ -16,7 +16,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import h5py
-import numpy as np
 
 from iris_vision.data.files import atomic_output
 from iris_vision.data.masks import make_masks
