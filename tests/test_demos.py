@@ -154,3 +154,17 @@ def test_dataset_info_on_a_file_we_did_not_write(tmp_path, capsys):
     text = capsys.readouterr().out
     assert "demos: 3" in text and "transitions: 135" in text and "mean 45.0" in text
     assert (tmp_path / "foreign_lengths.png").stat().st_size > 1000
+
+
+def test_graph_reach_frames_render_through_render_images(graph_file, tmp_path):
+    """The image pipeline runs on Graph Reach too, cheaply: no model_file, no GL."""
+    import render_images
+
+    small = tmp_path / "two.hdf5"
+    collect(CollectSpec(task="graph_reach", seed=0), 2, small, workers=1, progress=False)
+    out = tmp_path / "frames.hdf5"
+    assert render_images.main(["--dataset", str(small), "--out", str(out), "--size", "32", "--workers", "1", "--quiet"]) == 0
+    with h5py.File(out, "r") as f, h5py.File(small, "r") as src:
+        frames = f["data/demo_0/obs/frontview_image"][()]
+        assert frames.shape == (len(src["data/demo_0/actions"]), 32, 32, 3)
+        assert not np.array_equal(frames[0], frames[-1]), "the agent moves across the frames"

@@ -137,9 +137,11 @@ def validate(
     names = demo_names(f)
     if not names:
         raise DatasetError(path, "has no demos under data/", "add groups data/demo_0, data/demo_1, ...")
+    # Only MuJoCo scenes need a model to replay states in (Graph Reach's state is the agent's position).
+    require_model = require_states and env_args.get("type", 1) == 1
     total = 0
     for name in names:
-        total += _validate_demo(data[name], path, name, require_states, image_keys, image_size)
+        total += _validate_demo(data[name], path, name, require_states, require_model, image_keys, image_size)
     if "total" in data.attrs and int(data.attrs["total"]) != total:
         raise DatasetError(path, f"data.attrs['total'] is {int(data.attrs['total'])} but the demos hold {total} transitions",
                            "set data.attrs['total'] to the sum of num_samples", key="data.attrs/total")
@@ -150,7 +152,7 @@ def validate(
                                "rebuild the mask from the demos present", key=f"mask/{key}")
 
 
-def _validate_demo(g, path, name, require_states, image_keys, image_size) -> int:
+def _validate_demo(g, path, name, require_states, require_model, image_keys, image_size) -> int:
     if not isinstance(g, h5py.Group):
         raise DatasetError(path, "is not a group", "demos are groups holding actions, states, obs/...", demo=name)
     if "actions" not in g:
@@ -176,7 +178,7 @@ def _validate_demo(g, path, name, require_states, image_keys, image_size) -> int
         if "states" not in g:
             raise DatasetError(path, "has no 'states', which rendering replays", "render only files that store flattened MuJoCo states",
                                demo=name, key="states")
-        if "model_file" not in g.attrs:
+        if require_model and "model_file" not in g.attrs:
             raise DatasetError(path, "has no attrs['model_file'] (the MJCF XML the states belong to)",
                                "store env.sim.model.get_xml() per demo when collecting", demo=name, key="attrs/model_file")
     for key in ["actions", "states"] + [f"{s}/{k}" for s in ("obs", "next_obs") if s in g for k in g[s]]:

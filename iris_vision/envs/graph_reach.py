@@ -65,6 +65,14 @@ class GraphReachEnv:
     def set_state(self, state: np.ndarray) -> None:
         self.pos = np.asarray(state, dtype=np.float64).copy()
 
+    def reset_to(self, model_file: str | None, state: np.ndarray) -> None:
+        """The robosuite-style reset; there is no model to load."""
+        self.set_state(state)
+
+    @property
+    def rerenders(self) -> int:
+        return 0  # drawn in numpy: no GL read-back to go wrong
+
     def render(self) -> np.ndarray:
         """An upright (size, size, 3) uint8 picture: grey grid points, green goal, red agent."""
         s = self.image_size

@@ -63,9 +63,14 @@ def _init_worker(src: str, spec: RenderSpec, backend: str, threads: int | None, 
 
 def _worker_env(env_args: dict):
     if _worker["env"] is None:
-        from iris_vision.envs.robosuite_env import RobosuiteEnv
+        from iris_vision.envs import graph_reach
 
-        _worker["env"] = RobosuiteEnv(env_args, render=_worker["spec"])
+        if env_args["env_name"] == graph_reach.ENV_NAME:
+            _worker["env"] = graph_reach.GraphReachEnv(image_size=_worker["spec"].size)
+        else:
+            from iris_vision.envs.robosuite_env import RobosuiteEnv
+
+            _worker["env"] = RobosuiteEnv(env_args, render=_worker["spec"])
     return _worker["env"]
 
 
@@ -76,12 +81,13 @@ def _render_demo(name: str, out_dir: str) -> tuple[str, int, int]:
         g = f["data"][name]
         states = g["states"][()]
         actions = g["actions"][()]
-        model_file = g.attrs["model_file"]
+        model_file = g.attrs.get("model_file")
         has_next = "next_obs" in g
     env = _worker_env(env_args)
     before = env.rerenders
     env.reset_to(model_file, states[0])
-    frames = np.empty((len(states), env.render_spec.size, env.render_spec.size, 3), np.uint8)
+    size = _worker["spec"].size
+    frames = np.empty((len(states), size, size, 3), np.uint8)
     for t, state in enumerate(states):
         env.set_state(state)
         frames[t] = env.render()
