@@ -6,8 +6,8 @@
 
 --policy scripted (default): goal-reaching, suboptimal, multimodal demonstrators; only demos that
 reach the goal are kept, each ending at its first success. Defaults mirror the IRIS paper: Lift 137
-demos, Graph Reach 250 (Can: 225, once its demonstrator exists). --policy random: smoothed random
-actions (robosuite tasks), for tests and pipeline checks. Same seed, same file; rerun an
+demos, Can 225, Graph Reach 250. --policy random: smoothed random actions (robosuite tasks), for
+tests and pipeline checks. Same seed, same file; rerun an
 interrupted command to resume.
 """
 
@@ -39,7 +39,7 @@ def main(argv: list[str] | None = None) -> int:
     num = args.num_demos or DEFAULT_DEMOS[args.task]
     try:
         report = collect(spec, num, args.out, workers=args.workers, progress=not args.quiet)
-    except (NotImplementedError, ValueError, RuntimeError) as e:
+    except (ValueError, RuntimeError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
     print(f"wrote {report.kept} demos ({report.transitions} transitions) to {args.out}; "

@@ -58,12 +58,12 @@ def test_graph_reach_geometry_and_success():
 
 
 def ends_in_success_graph(demo):
+    """Success at the demo's final state, not before its last action."""
     env = GraphReachEnv()
     env.set_state(demo.states[-1])
-    _, _, success, _ = env.step(demo.actions[-1])
-    before = GraphReachEnv()
-    before.set_state(demo.states[-1])
-    return success and not before.is_success()
+    before = env.is_success()
+    env.set_state(demo.attrs["final_state"])
+    return env.is_success() and not before
 
 
 def test_graph_reach_demos(graph_file):
@@ -105,21 +105,33 @@ def test_seeds_reproduce_and_workers_do_not_matter(graph_file, tmp_path):
     assert not np.array_equal(actions_of(graph_file)[0], actions_of(other)[0])
 
 
-def test_lift_demos_end_in_success_in_a_fresh_env(lift_file, lift_env_args):
-    from iris_vision.envs.robosuite_env import RobosuiteEnv
+def assert_robosuite_demos_end_in_success(path, object_key):
+    from iris_vision.envs.robosuite_env import RobosuiteEnv, env_args_from_json
 
-    fresh = RobosuiteEnv(lift_env_args, model_seed=123)  # another process's env: rebuilt from the file
-    with open_dataset(lift_file, require_states=True) as f:
+    with open_dataset(path, require_states=True) as f:
+        # Another process's env, rebuilt from the file alone (a different model seed, then the file's model).
+        fresh = RobosuiteEnv(env_args_from_json(f["data"].attrs["env_args"]), model_seed=123)
         for name in demo_names(f):
             demo = read_demo(f, name)
             assert demo.rewards.sum() == 1 and demo.rewards[-1] == 1
             assert {"strategy", "detours", "pause_steps", "regrasps", "noise_scale", "speed"} <= set(demo.attrs)
-            assert {"robot0_eef_pos", "robot0_eef_quat", "robot0_gripper_qpos", "cube_pos", "object-state"} <= set(demo.obs)
+            assert {"robot0_eef_pos", "robot0_eef_quat", "robot0_gripper_qpos", object_key, "object-state"} <= set(demo.obs)
             fresh.reset_to(demo.model_file, demo.states[-1])
-            assert not fresh.is_success()
-            fresh.step(demo.actions[-1])
-            assert fresh.is_success(), f"{name} does not end in success when replayed"
-    fresh.close()
+            assert not fresh.is_success(), f"{name} succeeded before its last action"
+            fresh.reset_to(demo.model_file, demo.attrs["final_state"])
+            assert fresh.is_success(), f"{name} does not end in success when its final state is replayed"
+        fresh.close()
+
+
+def test_lift_demos_end_in_success_in_a_fresh_env(lift_file):
+    assert_robosuite_demos_end_in_success(lift_file, "cube_pos")
+
+
+def test_can_demo_ends_in_success_in_a_fresh_env(tmp_path):
+    path = tmp_path / "can.hdf5"
+    report = collect(CollectSpec(task="can", seed=0), 1, path, workers=1, progress=False)
+    assert report.kept == 1
+    assert_robosuite_demos_end_in_success(path, "Can_pos")
 
 
 def test_collection_resumes_after_kill(lift_file, tmp_path):

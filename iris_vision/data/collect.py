@@ -94,7 +94,9 @@ def run_attempt(spec: CollectSpec, env, k: int) -> Demo | None:
         from iris_vision.demos.lift_demo import lift_demo
 
         return lift_demo(env, seed)
-    raise NotImplementedError(f"no scripted demonstrator for task {spec.task!r} yet; use --policy random")
+    from iris_vision.demos.can_demo import can_demo
+
+    return can_demo(env, seed)
 
 
 def _attempt(k: int, parts: str) -> tuple[int, int]:

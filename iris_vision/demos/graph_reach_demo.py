@@ -54,6 +54,6 @@ def graph_reach_demo(env: GraphReachEnv, seed: int, max_steps: int = 40000) -> D
                 actions=np.asarray(actions), rewards=rewards, dones=rewards.astype(np.int64), states=np.asarray(states),
                 obs={"agent_pos": np.asarray(obs)},
                 attrs={"strategy": "central" if detour == 0 else "detour", "detour_rows": detour,
-                       "path": np.asarray(path), "noise_scale": noise, "seed": seed},
+                       "path": np.asarray(path), "noise_scale": noise, "seed": seed, "final_state": env.get_state()},
             )
     return None

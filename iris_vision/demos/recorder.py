@@ -39,11 +39,13 @@ class Recorder:
         return self.last_obs
 
     def demo(self, model_file: str | None, attrs: dict) -> Demo:
+        """The recorded demo. Call right after `Succeeded`: robomimic's `states` are the states
+        *before* each action, so the successful state itself is kept in attrs['final_state']."""
         n = len(self.actions)
         rewards = np.zeros(n)
         rewards[-1] = 1.0  # sparse: 1 on the success step, which is the last
         return Demo(
             actions=np.asarray(self.actions), rewards=rewards, dones=rewards.astype(np.int64),
             states=np.asarray(self.states), obs={k: np.stack([o[k] for o in self.obs]) for k in self.obs[0]},
-            model_file=model_file, attrs=attrs,
+            model_file=model_file, attrs={**attrs, "final_state": self.env.get_state()},
         )
