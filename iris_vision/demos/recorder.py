@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from iris_vision.data.collect_random import low_dim_obs
 from iris_vision.data.robomimic_hdf5 import Demo
 
 
@@ -23,7 +24,7 @@ class Recorder:
         self.last_obs = None
 
     def start(self, obs: dict[str, np.ndarray]) -> None:
-        self.last_obs = {k: np.asarray(v) for k, v in obs.items() if not k.endswith("_image")}
+        self.last_obs = low_dim_obs(obs)
 
     def step(self, action: np.ndarray) -> dict[str, np.ndarray]:
         if len(self.actions) >= self.max_steps:
