@@ -24,12 +24,12 @@ def _quat_xyzw_to_mat(q: np.ndarray) -> np.ndarray:
     ])
 
 
-def _yaw(q: np.ndarray) -> float:
+def yaw_of(q: np.ndarray) -> float:
     m = _quat_xyzw_to_mat(q)
     return float(np.arctan2(m[1, 0], m[0, 0]))
 
 
-def _wrap(angle: float, period: float = 2 * np.pi) -> float:
+def wrap_angle(angle: float, period: float = 2 * np.pi) -> float:
     return (angle + period / 2) % period - period / 2
 
 
@@ -61,7 +61,7 @@ class ScriptedDemonstrator:
                 offset[1] = drift * np.sin(t / 6.0)
                 self.counts["drift_steps"] += 1
             err = target + offset - obs["robot0_eef_pos"]
-            yaw_err = 0.0 if yaw is None else _wrap(yaw - _yaw(obs["robot0_eef_quat"]), np.pi)
+            yaw_err = 0.0 if yaw is None else wrap_angle(yaw - yaw_of(obs["robot0_eef_quat"]), np.pi)
             if np.linalg.norm(err) < tol and abs(yaw_err) < 0.05 and not drift:
                 return
             self._act(err, yaw_err, gripper)
