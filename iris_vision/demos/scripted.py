@@ -25,11 +25,13 @@ def _quat_xyzw_to_mat(q: np.ndarray) -> np.ndarray:
 
 
 def yaw_of(q: np.ndarray) -> float:
+    """Heading about world z of a body with robosuite quaternion q (x, y, z, w)."""
     m = _quat_xyzw_to_mat(q)
     return float(np.arctan2(m[1, 0], m[0, 0]))
 
 
 def wrap_angle(angle: float, period: float = 2 * np.pi) -> float:
+    """`angle` wrapped into [-period/2, period/2)."""
     return (angle + period / 2) % period - period / 2
 
 
