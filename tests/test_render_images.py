@@ -10,47 +10,14 @@ import h5py
 import numpy as np
 import pytest
 
-from conftest import ROOT, sha256
+from conftest import ROOT, assert_same, contents, sha256
 from iris_vision.render.renderer import NOISE_THRESHOLD, RenderSpec, SceneRenderer, CorruptFrameError, frame_noise
 
 SCRIPT = str(ROOT / "scripts" / "render_images.py")
 
 
-def contents(path):
-    """Every dataset and attribute of a file, for equality checks."""
-    out = {}
-    with h5py.File(path, "r") as f:
-        def visit(name, obj):
-            out[name + "/@attrs"] = {k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in obj.attrs.items()}
-            if isinstance(obj, h5py.Dataset):
-                out[name] = obj[()]
-        f.visititems(visit)
-        out["/@attrs"] = dict(f.attrs)
-    return out
-
-
-def assert_same(a, b):
-    assert a.keys() == b.keys()
-    for k in a:
-        if isinstance(a[k], np.ndarray):
-            assert np.array_equal(a[k], b[k]), k
-        else:
-            assert a[k] == b[k], k
-
-
-@pytest.fixture(scope="module")
-def rendered(random_lift_file, tmp_path_factory):
-    import render_images
-
-    out = tmp_path_factory.mktemp("render") / "frames.hdf5"
-    before = sha256(random_lift_file)
-    assert render_images.main(["--dataset", str(random_lift_file), "--out", str(out), "--workers", "2", "--quiet"]) == 0
-    assert sha256(random_lift_file) == before, "the input file was modified"
-    return out
-
-
-def test_output_has_upright_frames_and_everything_else(random_lift_file, rendered):
-    with h5py.File(random_lift_file, "r") as fin, h5py.File(rendered, "r") as fout:
+def test_output_has_upright_frames_and_everything_else(random_lift_file, rendered_lift_file):
+    with h5py.File(random_lift_file, "r") as fin, h5py.File(rendered_lift_file, "r") as fout:
         for name in ("demo_0", "demo_1"):
             frames = fout[f"data/{name}/obs/frontview_image"]
             n = len(fin[f"data/{name}/actions"])
@@ -66,7 +33,7 @@ def test_output_has_upright_frames_and_everything_else(random_lift_file, rendere
         assert "render_spec" in fout["data"].attrs
 
 
-def test_next_obs_images_and_second_render_matches(random_lift_file, rendered, tmp_path):
+def test_next_obs_images_and_second_render_matches(random_lift_file, rendered_lift_file, tmp_path):
     """A file with next_obs gets next_obs images: obs shifted by one, the last from playing the last action."""
     import render_images
 
@@ -81,7 +48,7 @@ def test_next_obs_images_and_second_render_matches(random_lift_file, rendered, t
                 g["next_obs"].create_dataset(key, data=np.roll(g["obs"][key][()], -1, axis=0))
     out = tmp_path / "next.hdf5"
     assert render_images.main(["--dataset", str(with_next), "--out", str(out), "--workers", "1", "--quiet"]) == 0
-    with h5py.File(out, "r") as f, h5py.File(rendered, "r") as ref:
+    with h5py.File(out, "r") as f, h5py.File(rendered_lift_file, "r") as ref:
         obs = f["data/demo_0/obs/frontview_image"][()]
         nxt = f["data/demo_0/next_obs/frontview_image"][()]
         assert np.array_equal(nxt[:-1], obs[1:])
@@ -90,7 +57,7 @@ def test_next_obs_images_and_second_render_matches(random_lift_file, rendered, t
         assert np.array_equal(obs, ref["data/demo_0/obs/frontview_image"][()])
 
 
-def test_resume_after_kill_gives_the_same_file(random_lift_file, rendered, tmp_path):
+def test_resume_after_kill_gives_the_same_file(random_lift_file, rendered_lift_file, tmp_path):
     out = tmp_path / "resumed.hdf5"
     parts = tmp_path / "resumed.hdf5.parts"
     proc = subprocess.Popen([sys.executable, SCRIPT, "--dataset", str(random_lift_file), "--out", str(out),
@@ -107,7 +74,7 @@ def test_resume_after_kill_gives_the_same_file(random_lift_file, rendered, tmp_p
                              "--quiet"], capture_output=True, text=True, check=True)
     assert "(1 this run)" in result.stdout
     assert not parts.exists()
-    assert_same(contents(out), contents(rendered))
+    assert_same(contents(out), contents(rendered_lift_file))
 
 
 def test_refuses_to_overwrite_input(random_lift_file):

@@ -1,0 +1,58 @@
+"""Add landmark codes to a dataset: obs/landmarks (N, 2K) float32, and next_obs/landmarks where next_obs exists."""
+
+from __future__ import annotations
+
+import os
+import shutil
+from pathlib import Path
+
+import h5py
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from iris_vision.data.files import atomic_output
+from iris_vision.data.robomimic_hdf5 import DatasetError, demo_names, open_dataset
+
+LANDMARK_KEY = "landmarks"
+
+
+def encode_dataset(encoder: torch.nn.Module, src: str | os.PathLike, out: str | os.PathLike, progress: bool = True) -> int:
+    """Copy SRC to OUT with landmark codes added; SRC is never opened for writing. Returns frames encoded.
+
+    The encoder must have `camera`, `image_size`, `checkpoint` and `sha256` (a LandmarkEncoder);
+    its checkpoint path and hash are recorded in data.attrs['landmark_ckpt'] / ['landmark_ckpt_sha256'].
+    """
+    src, out = Path(src), Path(out)
+    if src.resolve() == out.resolve():
+        raise DatasetError(src, "is both input and output", "pass a new --out; the input is never modified in place")
+    image = f"{encoder.camera}_image"
+    with open_dataset(src) as f:
+        names = demo_names(f)
+        for name in names:
+            g = f["data"][name]
+            if "obs" not in g or image not in g["obs"]:
+                raise DatasetError(src, f"has no frames of camera '{encoder.camera}', which the landmark checkpoint was trained on",
+                                   f"render them: python scripts/render_images.py --dataset {src} --out F.hdf5 --camera {encoder.camera} --size {encoder.image_size}",
+                                   demo=name, key=f"obs/{image}")
+            shape = g["obs"][image].shape[1:]
+            if shape != (encoder.image_size, encoder.image_size, 3):
+                raise DatasetError(src, f"frames are {shape}, the landmark checkpoint expects ({encoder.image_size}, {encoder.image_size}, 3)",
+                                   f"render at --size {encoder.image_size}, or train landmarks at this size", demo=name, key=f"obs/{image}")
+    frames = 0
+    with atomic_output(out) as tmp:
+        shutil.copyfile(src, tmp)
+        with h5py.File(tmp, "r+") as f:
+            for name in tqdm(names, desc="encoding", unit="demo", disable=not progress):
+                g = f["data"][name]
+                for group in ("obs", "next_obs"):
+                    if group in g and image in g[group]:
+                        codes = encoder(g[group][image][()]).cpu().numpy().astype(np.float32)
+                        if LANDMARK_KEY in g[group]:
+                            del g[group][LANDMARK_KEY]
+                        g[group].create_dataset(LANDMARK_KEY, data=codes)
+                        frames += len(codes) if group == "obs" else 0
+            f["data"].attrs["landmark_ckpt"] = str(encoder.checkpoint)
+            f["data"].attrs["landmark_ckpt_sha256"] = str(encoder.sha256)
+            f["data"].attrs["landmark_camera"] = encoder.camera
+    return frames

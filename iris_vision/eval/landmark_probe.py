@@ -1,0 +1,92 @@
+"""Probe landmark codes against the dataset's ground truth (issue 4's quality measure).
+
+Targets per frame: end-effector position, object position (m), gripper opening (m). A ridge
+probe is fitted on training demos and scored on held-out demos, for the trained encoder and two
+baselines on the same split: PCA-32 of pixels and the same architecture untrained.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from dataclasses import dataclass, field
+
+import h5py
+import numpy as np
+import torch
+
+from landmark import LandmarkEncoder
+from landmark.frames import load_frames, split_demos
+from landmark.probe import PixelPCA, fit_probe, jitter_ratio, mean_error, r2, ridge_predict
+
+OBJECT_KEYS = ("cube_pos", "Can_pos")
+
+
+def probe_targets(path: str | os.PathLike, demos: list[str]) -> dict[str, np.ndarray]:
+    """{'eef': (N, 3), 'object': (N, 3), 'gripper': (N, 1)} concatenated over demos, in metres."""
+    out: dict[str, list[np.ndarray]] = {"eef": [], "object": [], "gripper": []}
+    with h5py.File(path, "r") as f:
+        for name in demos:
+            obs = f["data"][name]["obs"]
+            obj = next((k for k in OBJECT_KEYS if k in obs), None)
+            if obj is None or "robot0_eef_pos" not in obs or "robot0_gripper_qpos" not in obs:
+                raise ValueError(f"{path}: {name}: obs needs robot0_eef_pos, robot0_gripper_qpos and one of {OBJECT_KEYS} "
+                                 "for the probe; collect with scripts/collect_demos.py, which stores them")
+            out["eef"].append(obs["robot0_eef_pos"][()])
+            out["object"].append(obs[obj][()])
+            q = obs["robot0_gripper_qpos"][()]
+            out["gripper"].append(q[:, :1] - q[:, 1:2])
+    return {k: np.concatenate(v).astype(np.float64) for k, v in out.items()}
+
+
+@dataclass
+class ProbeResult:
+    """Per method: {target: (R², mean error in cm)}, its jitter ratio on held-out demos, and seconds taken."""
+
+    scores: dict[str, dict[str, tuple[float, float]]] = field(default_factory=dict)
+    jitter: dict[str, float] = field(default_factory=dict)
+    seconds: dict[str, float] = field(default_factory=dict)
+
+
+def probe(encoder: LandmarkEncoder, path: str | os.PathLike, train_key: str = "train", valid_key: str = "valid",
+          progress: bool = True) -> ProbeResult:
+    train_demos, valid_demos = split_demos(path, train_key, valid_key)
+    train = load_frames(path, train_demos, encoder.camera, encoder.image_size, progress)
+    valid = load_frames(path, valid_demos, encoder.camera, encoder.image_size, progress)
+    y_train, y_valid = probe_targets(path, train_demos), probe_targets(path, valid_demos)
+
+    torch.manual_seed(0)
+    untrained = LandmarkEncoder(encoder.cfg, encoder.camera).to(next(encoder.parameters()).device)
+    methods = {"landmarks": lambda fr: encoder(fr.images).cpu().numpy(),
+               "untrained": lambda fr: untrained(fr.images).cpu().numpy()}
+    result = ProbeResult()
+    start = time.perf_counter()
+    pca = PixelPCA(train.images)
+    methods["pca32"] = lambda fr: pca(fr.images)
+    result.seconds["pca32_fit"] = time.perf_counter() - start
+    for name, codes_of in methods.items():
+        start = time.perf_counter()
+        x_train, x_valid = codes_of(train), codes_of(valid)
+        result.seconds[name] = time.perf_counter() - start
+        result.scores[name] = {}
+        for target in y_train:
+            model = fit_probe(x_train, y_train[target], train.demo)
+            pred = ridge_predict(model, x_valid)
+            result.scores[name][target] = (r2(y_valid[target], pred), 100 * mean_error(y_valid[target], pred))
+        if name != "pca32":  # jitter of a coordinate, not of PCA coefficients
+            result.jitter[name] = jitter_ratio(x_valid, valid.start)
+    return result
+
+
+def format_probe(result: ProbeResult) -> str:
+    """Markdown table: one row per target, R² and mean error (cm) per method."""
+    methods = list(result.scores)
+    lines = ["| target | " + " | ".join(f"{m} R² | {m} err cm" for m in methods) + " |",
+             "|---|" + "---|---|" * len(methods)]
+    for target in result.scores[methods[0]]:
+        cells = [f"{result.scores[m][target][0]:.3f} | {result.scores[m][target][1]:.2f}" for m in methods]
+        lines.append(f"| {target} | " + " | ".join(cells) + " |")
+    lines.append("")
+    lines.append("jitter (mean |2nd difference| / mean |1st difference| per landmark, held-out demos): "
+                 + ", ".join(f"{m} {v:.2f}" for m, v in result.jitter.items()))
+    return "\n".join(lines)

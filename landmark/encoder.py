@@ -1,0 +1,75 @@
+"""`LandmarkEncoder`: frames -> 32-D landmark codes. The one entry point for dataset encoding and live rollouts."""
+
+from __future__ import annotations
+
+import hashlib
+import os
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch import nn
+
+from landmark.model import ModelConfig, PoseEncoder
+
+
+def file_sha256(path: str | os.PathLike) -> str:
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+class LandmarkEncoder(nn.Module):
+    """Pose encoder of a trained landmark model, in eval mode.
+
+    encoder(frames) takes uint8 (B, H, W, 3) or float (B, H, W, 3) in [0, 1] (numpy or torch) and
+    returns (B, 2K) float32 [x0, y0, x1, y1, ...] in [-1, 1] on the encoder's device.
+    """
+
+    def __init__(self, cfg: ModelConfig, camera: str, checkpoint: str | None = None, sha256: str | None = None):
+        super().__init__()
+        self.cfg = cfg
+        self.pose = PoseEncoder(cfg)
+        self.camera = camera
+        self.checkpoint = checkpoint
+        self.sha256 = sha256
+        self.eval()
+
+    @property
+    def image_size(self) -> int:
+        return self.cfg.image_size
+
+    @property
+    def code_dim(self) -> int:
+        return 2 * self.cfg.num_landmarks
+
+    @classmethod
+    def load(cls, path: str | os.PathLike, device: str | torch.device = "cpu") -> "LandmarkEncoder":
+        path = Path(path)
+        if not path.exists():
+            raise FileNotFoundError(f"{path}: no such landmark checkpoint; train one with scripts/pretrain_landmarks.py")
+        ckpt = torch.load(path, map_location="cpu", weights_only=True)
+        if "hyper_parameters" not in ckpt or "model" not in ckpt.get("hyper_parameters", {}):
+            raise ValueError(f"{path}: not a landmark checkpoint (no hyper_parameters.model); "
+                             "pass the landmarks.ckpt written by scripts/pretrain_landmarks.py")
+        hp = ckpt["hyper_parameters"]
+        enc = cls(ModelConfig(**hp["model"]), hp["camera"], str(path), file_sha256(path))
+        prefix = "model.pose."
+        enc.pose.load_state_dict({k[len(prefix):]: v for k, v in ckpt["state_dict"].items() if k.startswith(prefix)})
+        return enc.to(device).eval()
+
+    def check_frames(self, shape: tuple[int, ...]) -> None:
+        s = self.image_size
+        if len(shape) != 4 or shape[1:] != (s, s, 3):
+            raise ValueError(f"landmark encoder {self.checkpoint or ''} expects ({s}, {s}, 3) frames of camera "
+                             f"'{self.camera}', got shape {tuple(shape)}; render frames with --size {s} --camera {self.camera}")
+
+    @torch.inference_mode()
+    def forward(self, frames: np.ndarray | torch.Tensor, batch_size: int = 256) -> torch.Tensor:
+        frames = torch.as_tensor(frames)
+        self.check_frames(tuple(frames.shape))
+        device = next(self.parameters()).device
+        codes = []
+        for chunk in frames.split(batch_size):
+            x = chunk.to(device).permute(0, 3, 1, 2)
+            x = x.float() / 255 if x.dtype == torch.uint8 else x.float()
+            codes.append(self.pose(x.contiguous(memory_format=torch.channels_last)).reshape(len(x), -1))
+        return torch.cat(codes).float()

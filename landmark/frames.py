@@ -1,0 +1,106 @@
+"""Frames of a robomimic-layout HDF5 file, decoded once into memory.
+
+Only what landmark training needs: `data/demo_<i>/obs/<camera>_image` (N, H, W, 3) uint8 and the
+`mask/<key>` demo lists. (This package knows nothing of robots; iris_vision has the full reader.)
+"""
+
+from __future__ import annotations
+
+import os
+import re
+from dataclasses import dataclass
+from pathlib import Path
+
+import h5py
+import numpy as np
+from tqdm import tqdm
+
+
+class FrameDataError(ValueError):
+    """Where (file, demo, key), what is wrong, and how to fix it."""
+
+    def __init__(self, path: str | os.PathLike, problem: str, fix: str, demo: str | None = None, key: str | None = None):
+        where = str(path) + (f": {demo}" if demo else "") + (f": '{key}'" if key else "")
+        super().__init__(f"{where}: {problem}\n  fix: {fix}")
+
+
+def image_key(camera: str) -> str:
+    return f"{camera}_image"
+
+
+def _demo_order(name: str) -> tuple[int, str]:
+    m = re.fullmatch(r"demo_(\d+)", name)
+    return (int(m.group(1)) if m else 1 << 62, name)
+
+
+def _open(path: Path) -> h5py.File:
+    if not path.exists():
+        raise FrameDataError(path, "no such file", "check the path")
+    try:
+        return h5py.File(path, "r")
+    except OSError as e:
+        raise FrameDataError(path, f"not a readable HDF5 file ({e})", "re-create the file") from None
+
+
+def split_demos(path: str | os.PathLike, train_key: str, valid_key: str) -> tuple[list[str], list[str]]:
+    """Demo names of the training and held-out splits, from the file's filter keys.
+
+    Without those keys, every tenth demo (by number) is held out, so a split is reproducible.
+    """
+    path = Path(path)
+    with _open(path) as f:
+        if "data" not in f:
+            raise FrameDataError(path, "has no 'data' group", "a robomimic dataset keeps its demos under data/demo_<i>")
+        names = sorted(f["data"].keys(), key=_demo_order)
+        masks = {k: sorted((n.decode() if isinstance(n, bytes) else str(n) for n in f["mask"][k][()]), key=_demo_order)
+                 for k in f.get("mask", {})}
+    if train_key in masks and valid_key in masks:
+        return masks[train_key], masks[valid_key]
+    if len(names) < 2:
+        raise FrameDataError(path, f"has {len(names)} demo and no mask/{train_key} + mask/{valid_key}",
+                             "held-out frames need demos of their own: add demos or filter keys")
+    held_out = names[::10][: max(1, len(names) // 10)]
+    return [n for n in names if n not in held_out], held_out
+
+
+@dataclass
+class Frames:
+    """All frames of some demos: images (N, H, W, 3) uint8; demo (N,) index into names; start (D,) offsets."""
+
+    images: np.ndarray
+    demo: np.ndarray
+    start: np.ndarray
+    names: list[str]
+
+    @property
+    def lengths(self) -> np.ndarray:
+        return np.diff(np.append(self.start, len(self.images)))
+
+
+def load_frames(path: str | os.PathLike, demos: list[str], camera: str, image_size: int | None = None,
+                progress: bool = True) -> Frames:
+    """Decode `obs/<camera>_image` of `demos` into one array; checks presence, dtype and size."""
+    path = Path(path)
+    key = image_key(camera)
+    chunks, index = [], []
+    with _open(path) as f:
+        for i, name in enumerate(tqdm(demos, desc=f"loading {key}", unit="demo", disable=not progress)):
+            if name not in f.get("data", {}):
+                raise FrameDataError(path, "is named by a filter key but does not exist", "rebuild the masks", demo=name)
+            g = f["data"][name]
+            if "obs" not in g or key not in g["obs"]:
+                raise FrameDataError(path, f"has no frames for camera '{camera}'",
+                                     f"render them: python scripts/render_images.py --dataset {path} --out OUT.hdf5 --camera {camera}",
+                                     demo=name, key=f"obs/{key}")
+            d = g["obs"][key]
+            if d.dtype != np.uint8 or d.ndim != 4 or d.shape[3] != 3:
+                raise FrameDataError(path, f"is {d.dtype} {d.shape}, not uint8 (N, H, W, 3)", "store upright uint8 RGB frames",
+                                     demo=name, key=f"obs/{key}")
+            if image_size is not None and d.shape[1:3] != (image_size, image_size):
+                raise FrameDataError(path, f"frames are {d.shape[1]}x{d.shape[2]}, the model expects {image_size}x{image_size}",
+                                     f"render at --size {image_size}, or use a model trained at {d.shape[1]}",
+                                     demo=name, key=f"obs/{key}")
+            chunks.append(d[()])
+            index.append(np.full(len(d), i, dtype=np.int64))
+    lengths = np.array([len(c) for c in chunks])
+    return Frames(np.concatenate(chunks), np.concatenate(index), np.concatenate([[0], np.cumsum(lengths)[:-1]]), list(demos))

@@ -1,0 +1,90 @@
+"""The landmark autoencoder (IMM / Dundar style, sized for a 2-core CPU).
+
+    target frame ──► PoseEncoder ──► K heatmaps (32x32) ──► spatial softmax ──► (B, K, 2) landmarks
+    source frame ──► AppearanceEncoder ──► features (32x32)            │
+                                        └──────────► Decoder ◄── Gaussian part maps at 32, 64, 128 px
+                                                        └──► reconstruction of the target frame
+
+Appearance comes only from the source frame and geometry only from the target's landmarks, so
+everything that moves between the two (arm, gripper, cube) must pass through the coordinates.
+Part maps are fed at every decoder scale so a landmark can place a few-pixel object precisely.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+from torch import nn
+from torch.nn import functional as F
+
+from landmark.spatial import gaussian_maps, spatial_softmax
+
+
+@dataclass
+class ModelConfig:
+    num_landmarks: int = 16
+    image_size: int = 128
+    width: int = 64  # channels of the 32x32 trunk
+    gaussian_std: float = 0.05  # of the part maps, normalised units (2 = image width)
+
+
+def conv(cin: int, cout: int, stride: int = 1) -> nn.Sequential:
+    return nn.Sequential(nn.Conv2d(cin, cout, 3, stride, 1, bias=False), nn.BatchNorm2d(cout), nn.ReLU(inplace=True))
+
+
+def trunk(width: int) -> nn.Sequential:
+    """128 px RGB -> width channels at 32 px."""
+    return nn.Sequential(conv(3, 16, 2), conv(16, 32), conv(32, width, 2), conv(width, width), conv(width, width))
+
+
+class PoseEncoder(nn.Module):
+    """Frames (B, 3, H, W) in [0, 1] -> landmarks (B, K, 2) in [-1, 1]."""
+
+    def __init__(self, cfg: ModelConfig):
+        super().__init__()
+        self.features = trunk(cfg.width)
+        self.heatmaps = nn.Conv2d(cfg.width, cfg.num_landmarks, 1)
+
+    def forward(self, frames: torch.Tensor) -> torch.Tensor:
+        return spatial_softmax(self.heatmaps(self.features(frames)))
+
+
+class Decoder(nn.Module):
+    """Source appearance (B, width, 32, 32) + target landmarks -> frames (B, 3, 128, 128)."""
+
+    def __init__(self, cfg: ModelConfig):
+        super().__init__()
+        k, w = cfg.num_landmarks, cfg.width
+        self.std = cfg.gaussian_std
+        self.size = cfg.image_size
+        self.at32 = nn.Sequential(conv(w + k, w), conv(w, w))
+        self.at64 = conv(w + k, 32)
+        self.at128 = conv(32 + k, 8)
+        self.rgb = nn.Conv2d(8, 3, 3, 1, 1)
+
+    def forward(self, appearance: torch.Tensor, landmarks: torch.Tensor) -> torch.Tensor:
+        channels_last = appearance.is_contiguous(memory_format=torch.channels_last) and not appearance.is_contiguous()
+
+        def parts(size: int) -> torch.Tensor:
+            maps = gaussian_maps(landmarks, size, self.std).to(appearance.dtype)
+            return maps.contiguous(memory_format=torch.channels_last) if channels_last else maps
+
+        h = self.at32(torch.cat([appearance, parts(self.size // 4)], 1))
+        h = self.at64(torch.cat([F.interpolate(h, scale_factor=2.0, mode="bilinear"), parts(self.size // 2)], 1))
+        h = self.at128(torch.cat([F.interpolate(h, scale_factor=2.0, mode="bilinear"), parts(self.size)], 1))
+        return torch.sigmoid(self.rgb(h))
+
+
+class LandmarkAutoencoder(nn.Module):
+    def __init__(self, cfg: ModelConfig):
+        super().__init__()
+        self.cfg = cfg
+        self.pose = PoseEncoder(cfg)
+        self.appearance = trunk(cfg.width)
+        self.decoder = Decoder(cfg)
+
+    def forward(self, shape_frames: torch.Tensor, source_frames: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """-> (landmarks of shape_frames (B, K, 2), reconstruction (B, 3, H, W))."""
+        landmarks = self.pose(shape_frames)
+        return landmarks, self.decoder(self.appearance(source_frames), landmarks)

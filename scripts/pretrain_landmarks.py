@@ -1,0 +1,53 @@
+#!/usr/bin/env python
+"""Pretrain the unsupervised 16-landmark encoder on a dataset's frames.
+
+    python scripts/pretrain_landmarks.py --dataset F.hdf5 [--config configs/landmark/lift.yaml]
+        [--max-steps N] [--out DIR] [--set section.key=value ...]
+
+Writes DIR/landmarks.ckpt (final), DIR/checkpoints/ (every trainer.checkpoint_every_steps, and
+last.ckpt), DIR/config.yaml (the config as run), DIR/logs/version_<i>/metrics.csv (one version per (re)start), DIR/tensorboard/, and
+pictures: DIR/pictures/step_<N>.png at each validation and DIR/landmarks.png at the end. Rerun the
+same command after an interruption to resume from DIR/checkpoints/last.ckpt.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--dataset", required=True, help="robomimic-layout HDF5 with obs/<camera>_image")
+    p.add_argument("--config", default=str(ROOT / "configs/landmark/lift.yaml"))
+    p.add_argument("--max-steps", type=int, default=None, help="shortcut for --set trainer.max_steps=N")
+    p.add_argument("--out", default=None, help="default: runs/landmarks/<dataset name>")
+    p.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE", help="override config values")
+    p.add_argument("--quiet", action="store_true")
+    args = p.parse_args(argv)
+
+    from landmark.config import apply_overrides, load_config
+    from landmark.frames import FrameDataError
+    from landmark.train import pretrain
+
+    overrides = args.set + ([f"trainer.max_steps={args.max_steps}"] if args.max_steps is not None else [])
+    try:
+        cfg = apply_overrides(load_config(args.config), overrides)
+    except (OSError, ValueError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    out = Path(args.out or ROOT / "runs" / "landmarks" / Path(args.dataset).stem)
+    try:
+        final = pretrain(cfg, args.dataset, out, progress=not args.quiet)
+    except FrameDataError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    print(f"wrote {final}; pictures in {out}/landmarks.png and {out}/pictures/")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

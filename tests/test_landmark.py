@@ -1,0 +1,183 @@
+"""The landmark encoder: geometry (softmax, warps, equivariance), training, checkpoints, encoding."""
+
+import math
+
+import h5py
+import numpy as np
+import pytest
+import torch
+
+from conftest import ROOT, assert_same, contents, sha256
+from landmark import LandmarkEncoder
+from landmark.config import apply_overrides, load_config
+from landmark.losses import equivariance
+from landmark.spatial import gaussian_maps, pixel_centres, spatial_softmax
+from landmark.warps import random_tps, warp_images, warp_points
+
+TINY = ["data.batch_size=4", "data.valid_frames=8", "model.width=16", "trainer.val_every_steps=4",
+        "trainer.checkpoint_every_steps=4", "trainer.accelerator=cpu"]
+
+
+def blob_image(points: torch.Tensor, size: int = 128, std: float = 0.03) -> torch.Tensor:
+    """(B, 2) points -> (B, 1, size, size) images of one small bright blob each."""
+    return gaussian_maps(points[:, None], size, std)
+
+
+def soft_argmax(images: torch.Tensor) -> torch.Tensor:
+    """Where a Gaussian blob is: the softmax of its log is the normalised blob, whose mean is its centre."""
+    return spatial_softmax(images.clamp_min(1e-20).log())
+
+
+def test_spatial_softmax_recovers_blob_positions():
+    points = torch.tensor([[[-0.5, 0.25], [0.7, -0.8], [0.0, 0.0]]])
+    assert torch.allclose(soft_argmax(gaussian_maps(points, 64, std=0.05)), points, atol=1e-4)
+    # a single hot pixel lands on that pixel's centre
+    hot = torch.full((1, 1, 32, 32), -50.0)
+    hot[0, 0, 5, 20] = 50.0
+    centres = pixel_centres(32)
+    assert torch.allclose(spatial_softmax(hot)[0, 0], torch.stack([centres[20], centres[5]]), atol=1e-5)
+
+
+def test_tps_warp_moves_a_point_images_landmark_where_the_warp_maps_it():
+    gen = torch.Generator().manual_seed(0)
+    points = torch.tensor([[0.1, -0.2], [-0.3, 0.4], [0.25, 0.2], [0.0, 0.0]])
+    warp = random_tps(len(points), torch.device("cpu"), generator=gen)
+    warped = warp_images(blob_image(points), warp)
+    found = soft_argmax(warped)[:, 0]  # where the blob is in the warped image
+    moved = (found - points).norm(dim=-1)
+    assert moved.min() > 0.03, "the warp should move the blobs"
+    # the spline maps the warped image's blob back onto the original point: within half a pixel
+    assert torch.allclose(warp_points(found[:, None], warp)[:, 0], points, atol=1 / 128)
+
+
+def test_equivariance_loss_is_zero_for_an_equivariant_map_and_not_for_a_fixed_one():
+    gen = torch.Generator().manual_seed(1)
+    points = torch.rand(6, 2, generator=gen) - 0.5
+    images = blob_image(points)
+    warp = random_tps(len(points), torch.device("cpu"), generator=gen)
+    detector = lambda x: soft_argmax(x)  # noqa: E731  (exactly equivariant: follows the blob)
+    exact = equivariance(detector(images), warp_points(detector(warp_images(images, warp)), warp))
+    fixed = lambda x: torch.zeros(len(x), 1, 2)  # noqa: E731  (ignores the image)
+    ignorant = equivariance(fixed(images), warp_points(fixed(warp_images(images, warp)), warp))
+    assert exact < (1 / 128) ** 2 and ignorant > 100 * exact  # within half a pixel, against far off
+
+
+def test_tps_defaults_follow_dundar():
+    warp = random_tps(64, torch.device("cpu"), generator=torch.Generator().manual_seed(2))
+    centre = warp_points(torch.zeros(64, 1, 2), warp)[:, 0]
+    assert centre.abs().max() <= 10 / 64 + 2 / 64 + 1e-3  # translation ±10 px plus ±2 px jitter, at 128 px
+    assert math.isclose(warp.centres.shape[1], 100)
+
+
+def test_config_overrides_and_unknown_keys():
+    cfg = load_config(ROOT / "configs/landmark/lift.yaml")
+    out = apply_overrides(cfg, ["data.batch_size=8", "loss.ssim=0"])
+    assert out["data"]["batch_size"] == 8 and out["loss"]["ssim"] == 0 and cfg["data"]["batch_size"] == 32
+    with pytest.raises(ValueError, match="unknown key 'data.bach_size'"):
+        apply_overrides(cfg, ["data.bach_size=8"])
+
+
+def test_training_steps_lower_the_loss_on_real_frames(rendered_lift_file):
+    from landmark.datamodule import LandmarkDataModule
+    from landmark.train import build
+
+    torch.manual_seed(0)
+    cfg = apply_overrides(load_config(ROOT / "configs/landmark/lift.yaml"), TINY)
+    module, dm = build(cfg, rendered_lift_file, progress=False)
+    assert isinstance(dm, LandmarkDataModule)
+    dm.setup()
+    module.background.copy_(dm.background())
+    batch = next(iter(dm.train_dataloader()))
+    opt = module.configure_optimizers()
+    first = module.losses(*batch, augment=False)["loss"].item()
+    for _ in range(30):
+        opt.zero_grad()
+        module.losses(*batch, augment=True)["loss"].backward()
+        opt.step()
+    module.eval()
+    assert module.losses(*batch, augment=False)["loss"].item() < 0.7 * first
+
+
+@pytest.fixture(scope="module")
+def trained(rendered_lift_file, tmp_path_factory):
+    import pretrain_landmarks
+
+    out = tmp_path_factory.mktemp("landmarks")
+    assert pretrain_landmarks.main(["--dataset", str(rendered_lift_file), "--out", str(out), "--max-steps", "8",
+                                    "--quiet", "--set", *TINY]) == 0
+    return out
+
+
+def test_pretrain_writes_checkpoints_config_logs_and_pictures(trained):
+    assert (trained / "landmarks.ckpt").exists() and (trained / "checkpoints" / "last.ckpt").exists()
+    assert sorted(p.name for p in (trained / "checkpoints").glob("step_*.ckpt")) == ["step_000004.ckpt", "step_000008.ckpt"]
+    assert load_config(trained / "config.yaml")["data"]["batch_size"] == 4
+    assert "train/loss" in (trained / "logs" / "version_0" / "metrics.csv").read_text()
+    assert sorted(p.name for p in (trained / "pictures").glob("*.png")) == ["step_000004.png", "step_000008.png"]
+    import cv2
+    picture = cv2.imread(str(trained / "landmarks.png"))
+    assert picture.shape[0] > 4 * 256 and picture.std() > 10
+
+
+def test_resume_continues_the_step_count(trained, rendered_lift_file):
+    import pretrain_landmarks
+
+    assert pretrain_landmarks.main(["--dataset", str(rendered_lift_file), "--out", str(trained), "--max-steps", "12",
+                                    "--quiet", "--set", *TINY]) == 0
+    assert torch.load(trained / "landmarks.ckpt", weights_only=True)["global_step"] == 12
+    assert (trained / "checkpoints" / "step_000012.ckpt").exists()
+
+
+def test_checkpoint_round_trip_gives_identical_deterministic_codes(trained, rendered_lift_file):
+    with h5py.File(rendered_lift_file, "r") as f:
+        frames = f["data/demo_1/obs/frontview_image"][()]
+    a, b = LandmarkEncoder.load(trained / "landmarks.ckpt"), LandmarkEncoder.load(trained / "landmarks.ckpt")
+    codes = a(frames)
+    assert codes.shape == (len(frames), 32) and codes.dtype == torch.float32 and codes.abs().max() <= 1
+    assert torch.equal(codes, b(frames)) and torch.equal(codes, a(frames))
+    assert torch.allclose(a(torch.from_numpy(frames).float() / 255), codes, atol=1e-6)  # float frames alike
+
+
+def test_encode_adds_landmarks_and_leaves_the_rest_byte_for_byte(trained, rendered_lift_file, tmp_path):
+    import encode_landmarks
+
+    before = sha256(rendered_lift_file)
+    out = tmp_path / "encoded.hdf5"
+    ckpt = trained / "landmarks.ckpt"
+    assert encode_landmarks.main(["--ckpt", str(ckpt), "--dataset", str(rendered_lift_file), "--out", str(out), "--quiet"]) == 0
+    assert sha256(rendered_lift_file) == before
+    got, ref = contents(out), contents(rendered_lift_file)
+    encoder = LandmarkEncoder.load(ckpt)
+    with h5py.File(rendered_lift_file, "r") as f:
+        for name in ("demo_0", "demo_1"):
+            codes = got.pop(f"data/{name}/obs/landmarks")
+            got.pop(f"data/{name}/obs/landmarks/@attrs")
+            assert codes.dtype == np.float32
+            assert np.array_equal(codes, encoder(f[f"data/{name}/obs/frontview_image"][()]).numpy())
+    attrs = got["data/@attrs"]
+    assert attrs.pop("landmark_ckpt") == str(ckpt) and attrs.pop("landmark_ckpt_sha256") == sha256(ckpt)
+    assert attrs.pop("landmark_camera") == "frontview"
+    assert_same(got, ref)
+
+
+def test_checkpoint_that_does_not_match_the_dataset_is_a_clear_error(trained, rendered_lift_file, tmp_path, capsys):
+    import encode_landmarks
+
+    ckpt = trained / "landmarks.ckpt"
+    state = torch.load(ckpt, weights_only=True)
+    state["hyper_parameters"]["camera"] = "agentview"
+    torch.save(state, tmp_path / "agentview.ckpt")
+    assert encode_landmarks.main(["--ckpt", str(tmp_path / "agentview.ckpt"), "--dataset", str(rendered_lift_file),
+                                  "--out", str(tmp_path / "x.hdf5"), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "demo_0" in err and "obs/agentview_image" in err and "render_images.py" in err
+    state["hyper_parameters"]["camera"] = "frontview"
+    state["hyper_parameters"]["model"]["image_size"] = 84
+    torch.save(state, tmp_path / "small.ckpt")
+    assert encode_landmarks.main(["--ckpt", str(tmp_path / "small.ckpt"), "--dataset", str(rendered_lift_file),
+                                  "--out", str(tmp_path / "y.hdf5"), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "(84, 84, 3)" in err and "--size 84" in err
+    assert not (tmp_path / "x.hdf5").exists() and not (tmp_path / "y.hdf5").exists()
+    with pytest.raises(ValueError, match="expects \\(84, 84, 3\\) frames"):
+        LandmarkEncoder.load(tmp_path / "small.ckpt")(np.zeros((1, 128, 128, 3), np.uint8))
