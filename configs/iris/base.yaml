@@ -1,0 +1,19 @@
+# Defaults shared by every algorithm; each <algo>.yaml adds its `algo:` section (robomimic's
+# defaults, DESIGN §7, unless noted). Override anything: --set train.batch_size=50
+train:
+  seed: 0
+  batch_size: 100
+  max_steps: 200000
+  precision: bf16-mixed   # bf16 autocast for the MLP/LSTM matmuls (AMX); "32-true" for fp32 (benchmarks/bench_train.py)
+  num_threads: 1          # torch intra-op threads
+  ckpt_every: 10000       # periodic checkpoints (and last.ckpt for --resume)
+  log_every: 100
+  eval_every: 0           # steps between closed-loop evaluations that keep best.ckpt; 0 = off
+data:
+  obs_keys: null          # low_dim: null = the task's default keys (Graph Reach: agent_pos; robosuite: eef pose, gripper, object-state)
+  filter_key: train       # train / valid / best_10 / best_50, or null for every demo
+rollout:                  # the built-in evaluator used when train.eval_every > 0
+  episodes: 20
+  horizon: 400
+  num_envs: 10            # episodes stepped together (policy calls batched across them)
+  seed: 1000              # episode i uses seed + i

@@ -1,0 +1,162 @@
+"""The shape every algorithm here shares: a LightningModule that trains from window batches and
+acts through a small batched policy interface.
+
+    policy.reset()                           start of an episode batch
+    policy.select_action(obs) -> actions     obs: {key: (B, ...)} numpy (or (B, D)); actions (B, A) in [-1, 1]
+
+Observations are normalised with training-split statistics held as buffers, so a checkpoint acts
+on raw environment observations. Algorithms register by name (`@register("bc")`).
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import lightning as L
+import numpy as np
+import torch
+
+from iris_vision.data.sequence import LANDMARK_KEY, ObsSpec, sha256_of
+
+ALGOS: dict[str, type["PolicyModule"]] = {}
+EMBED_ENCODER_MAX_BYTES = 20 * 1024 * 1024
+
+
+def register(name: str):
+    def wrap(cls):
+        ALGOS[name] = cls
+        cls.algo_name = name
+        return cls
+    return wrap
+
+
+def algo_class(name: str) -> type["PolicyModule"]:
+    import iris_vision.algos  # noqa: F401  (imports every algorithm module, which registers it)
+
+    if name not in ALGOS:
+        raise ValueError(f"unknown algorithm {name!r}; choose one of {sorted(ALGOS)}")
+    return ALGOS[name]
+
+
+class PolicyModule(L.LightningModule):
+    algo_name = "base"
+
+    def __init__(self, algo: dict, spec: dict, action_dim: int, env_args: dict):
+        super().__init__()
+        self.save_hyperparameters()
+        self.cfg = algo
+        self.spec = ObsSpec(**spec)
+        self.action_dim = action_dim
+        self.env_args = env_args
+        self.register_buffer("obs_mean", torch.zeros(self.spec.dim))
+        self.register_buffer("obs_std", torch.ones(self.spec.dim))
+        # Several networks train together: the step is written out in each training_step, with one
+        # param-grouped Adam so that global_step counts gradient steps (not steps x optimizers).
+        self.automatic_optimization = False
+        self.encoder_blob: dict | None = None  # the landmark encoder file, for image policies
+        self._encoder = None
+
+    # --- data -------------------------------------------------------------------------------
+    def fit_stats(self, dm) -> None:
+        """Normalisation statistics from the training split (a SequenceDataModule)."""
+        mean, std = dm.obs_stats()
+        self.obs_mean.copy_(mean)
+        self.obs_std.copy_(std)
+
+    def normalize(self, obs: torch.Tensor) -> torch.Tensor:
+        return (obs - self.obs_mean) / self.obs_std
+
+    # --- optimisation -----------------------------------------------------------------------
+    def param_groups(self) -> list[tuple[torch.nn.Module, float]]:
+        raise NotImplementedError
+
+    def configure_optimizers(self):
+        groups = [{"params": list(m.parameters()), "lr": float(lr)} for m, lr in self.param_groups()]
+        return torch.optim.Adam(groups)
+
+    def optimize(self, loss: torch.Tensor) -> None:
+        opt = self.optimizers()
+        opt.zero_grad(set_to_none=True)
+        self.manual_backward(loss)
+        opt.step()
+
+    # --- acting -----------------------------------------------------------------------------
+    def reset(self) -> None:
+        """Clear per-episode state (RNN memory, held goals)."""
+
+    def _act(self, obs: torch.Tensor) -> torch.Tensor:
+        """Normalised obs (B, D) -> actions (B, A)."""
+        raise NotImplementedError
+
+    def flat_obs(self, obs: dict[str, Any] | np.ndarray) -> torch.Tensor:
+        """Concatenate the spec's keys (B, D), encoding frames to landmarks when given frames."""
+        if not isinstance(obs, dict):
+            x = torch.as_tensor(np.asarray(obs), dtype=torch.float32)
+        else:
+            if self.spec.mode == "image" and LANDMARK_KEY not in obs:
+                obs = {LANDMARK_KEY: self.encoder(obs[f"{self.spec.camera}_image"])}
+            parts = []
+            for key, width in zip(self.spec.keys, self.spec.dims):
+                if key not in obs:
+                    raise KeyError(f"observation lacks '{key}'; this policy observes {self.spec.keys}")
+                v = torch.as_tensor(np.asarray(obs[key]) if not torch.is_tensor(obs[key]) else obs[key], dtype=torch.float32)
+                v = v.reshape(v.shape[0], -1)
+                if v.shape[1] != width:
+                    raise ValueError(f"observation '{key}' has width {v.shape[1]}, the policy was trained on {width}")
+                parts.append(v)
+            x = torch.cat(parts, dim=1)
+        if x.ndim != 2 or x.shape[1] != self.spec.dim:
+            raise ValueError(f"observation batch has shape {tuple(x.shape)}, expected (B, {self.spec.dim})")
+        return x.to(self.obs_mean.device)
+
+    @torch.no_grad()
+    def select_action(self, obs: dict[str, Any] | np.ndarray) -> np.ndarray:
+        was_training = self.training
+        self.eval()
+        actions = self._act(self.normalize(self.flat_obs(obs))).float().clamp(-1.0, 1.0)
+        self.train(was_training)
+        return actions.cpu().numpy()
+
+    # --- the landmark encoder, for image policies --------------------------------------------
+    def attach_encoder(self, ckpt_path: str | os.PathLike) -> None:
+        """Remember the encoder checkpoint (path, hash, and its bytes if small) so the policy is self-contained."""
+        data = Path(ckpt_path).read_bytes()
+        self.encoder_blob = {"path": str(ckpt_path), "sha256": sha256_of(ckpt_path),
+                             "bytes": data if len(data) < EMBED_ENCODER_MAX_BYTES else None}
+
+    @property
+    def encoder(self):
+        if self._encoder is None:
+            from landmark.encoder import LandmarkEncoder  # only image policies need the landmark package
+
+            blob = self.encoder_blob or {"path": self.spec.landmark_ckpt, "sha256": self.spec.landmark_sha256, "bytes": None}
+            if blob.get("bytes") is not None:
+                with tempfile.TemporaryDirectory() as d:
+                    p = Path(d) / "landmark.ckpt"
+                    p.write_bytes(blob["bytes"])
+                    self._encoder = LandmarkEncoder.load(p)
+            else:
+                if not blob.get("path") or not Path(blob["path"]).exists():
+                    raise FileNotFoundError(f"landmark encoder checkpoint {blob.get('path')!r} not found and not embedded in the policy")
+                if blob.get("sha256") and sha256_of(blob["path"]) != blob["sha256"]:
+                    raise ValueError(f"{blob['path']}: sha256 differs from the one the policy was trained with")
+                self._encoder = LandmarkEncoder.load(blob["path"])
+        return self._encoder
+
+    def on_save_checkpoint(self, checkpoint: dict) -> None:
+        checkpoint["landmark_encoder"] = self.encoder_blob
+
+    def on_load_checkpoint(self, checkpoint: dict) -> None:
+        self.encoder_blob = checkpoint.get("landmark_encoder")
+
+
+def load_policy(path: str | os.PathLike, map_location: str = "cpu") -> PolicyModule:
+    """Any algorithm's checkpoint, ready to act (eval mode)."""
+    ckpt = torch.load(path, map_location=map_location, weights_only=False)
+    cls = algo_class(ckpt["hyper_parameters"]["algo"]["name"])
+    policy = cls.load_from_checkpoint(path, map_location=map_location)
+    policy.eval()
+    return policy

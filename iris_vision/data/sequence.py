@@ -1,0 +1,281 @@
+"""Length-T windows over robomimic-layout files, resident in memory as tensors.
+
+Each demo of N steps contributes its N+1 observations s_0..s_N (s_N is `next_obs[N-1]` when the
+file has next_obs, else s_{N-1} repeated, robomimic's end padding) and its N actions, rewards and
+dones. A window starting at t holds s_t..s_{t+T} (the last is the goal s_g = s_{t+T}) and
+a_t..a_{t+T-1}. Starts run over 0..N-T, so every step is covered and the terminal transition
+closes the last window; a demo shorter than T gives one window padded at the end, whose padded
+steps are masked out (repeat the last observation, zero reward, mask 0).
+
+Batches are gathered with tensor indexing from one random draw: no per-sample Python.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Callable, Iterator
+
+import h5py
+import lightning as L
+import numpy as np
+import torch
+from torch.utils.data import DataLoader, IterableDataset
+
+from iris_vision.data.robomimic_hdf5 import DatasetError, demo_names, open_dataset, read_env_args, read_masks
+from iris_vision.envs.graph_reach import ENV_TYPE as GRAPH_REACH_TYPE
+
+ROBOSUITE_LOW_DIM_KEYS = ["robot0_eef_pos", "robot0_eef_quat", "robot0_gripper_qpos", "object-state"]
+GRAPH_REACH_KEYS = ["agent_pos"]
+LANDMARK_KEY = "landmarks"
+
+
+def default_obs_keys(env_args: dict) -> list[str]:
+    """Low-dim state keys by task: the agent's position on Graph Reach; eef pose, gripper and object state on robosuite."""
+    return list(GRAPH_REACH_KEYS if env_args.get("type") == GRAPH_REACH_TYPE else ROBOSUITE_LOW_DIM_KEYS)
+
+
+@dataclass
+class ObsSpec:
+    """What the policy observes, as stored in every checkpoint: keys (concatenated in this order),
+    their widths, and for `mode="image"` the landmark encoder and the frames it was fed."""
+
+    mode: str  # "low_dim" or "image"
+    keys: list[str]
+    dims: list[int]
+    camera: str | None = None
+    image_size: int | None = None
+    landmark_ckpt: str | None = None
+    landmark_sha256: str | None = None
+
+    @property
+    def dim(self) -> int:
+        return int(sum(self.dims))
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+    def check_matches(self, other: "ObsSpec", where: str | os.PathLike) -> None:
+        """Raise a DatasetError naming the first key whose width differs (checkpoint vs data)."""
+        if (self.keys, self.dims) == (other.keys, other.dims):
+            return
+        mine, theirs = dict(zip(self.keys, self.dims)), dict(zip(other.keys, other.dims))
+        for key in dict.fromkeys(self.keys + other.keys):
+            if mine.get(key) != theirs.get(key):
+                raise DatasetError(
+                    where, f"observation width differs: checkpoint has {mine.get(key)}, data has {theirs.get(key)}",
+                    "train on data with the checkpoint's observations (keys and order: "
+                    f"{self.keys}), or start a fresh run instead of resuming", key=f"obs/{key}")
+
+
+@dataclass
+class Sequences:
+    """All demos of one split, concatenated. Row i of `obs` is an observation; a demo d owns rows
+    obs_start[d] .. obs_start[d] + length[d] (inclusive: N+1 rows) and action rows
+    act_start[d] .. act_start[d] + length[d] - 1."""
+
+    obs: torch.Tensor  # (sum(N+1), D) float32
+    actions: torch.Tensor  # (sum(N), A) float32
+    rewards: torch.Tensor  # (sum(N),)
+    dones: torch.Tensor  # (sum(N),)
+    lengths: torch.Tensor  # (num_demos,) int64
+    obs_start: torch.Tensor
+    act_start: torch.Tensor
+    names: list[str] = field(default_factory=list)
+
+    @property
+    def action_dim(self) -> int:
+        return int(self.actions.shape[1])
+
+
+def split_names(f: h5py.File, path: str | os.PathLike, filter_key: str | None) -> list[str]:
+    if filter_key is None:
+        return demo_names(f)
+    masks = read_masks(f)
+    if filter_key not in masks:
+        raise DatasetError(path, f"has no filter key '{filter_key}' (it has: {sorted(masks) or 'none'})",
+                           "pick one of those with --filter-key, or --filter-key none for all demos", key=f"mask/{filter_key}")
+    return masks[filter_key]
+
+
+def _final_obs(g: h5py.Group, key: str, rows: np.ndarray) -> np.ndarray:
+    """s_N: the observation after the last action (next_obs when stored, else s_{N-1} repeated)."""
+    if "next_obs" in g and key in g["next_obs"]:
+        return g["next_obs"][key][-1]
+    return rows[-1]
+
+
+def _read_obs(g: h5py.Group, path, name: str, key: str) -> np.ndarray:
+    if "obs" not in g or key not in g["obs"]:
+        fix = ("encode the frames first (obs/landmarks) or pass --landmark-ckpt" if key == LANDMARK_KEY
+               else "choose keys the file has with --set data.obs_keys=[...]")
+        have = sorted(g["obs"].keys()) if "obs" in g else []
+        raise DatasetError(path, f"has no observation '{key}' (it has: {have})", fix, demo=name, key=f"obs/{key}")
+    rows = g["obs"][key][()]
+    rows = rows.reshape(len(rows), -1).astype(np.float32)
+    return np.concatenate([rows, _final_obs(g, key, rows).reshape(1, -1).astype(np.float32)])
+
+
+FrameEncoder = Callable[[np.ndarray], torch.Tensor]
+
+
+def _encode_frames(g: h5py.Group, path, name: str, camera: str, encoder: FrameEncoder, chunk: int = 256) -> np.ndarray:
+    key = f"{camera}_image"
+    if "obs" not in g or key not in g["obs"]:
+        raise DatasetError(path, f"has no frames '{key}' to encode", f"render them: scripts/render_images.py --camera {camera}",
+                           demo=name, key=f"obs/{key}")
+    frames = g["obs"][key]
+    out = [encoder(frames[i:i + chunk]).detach().float().cpu().numpy() for i in range(0, len(frames), chunk)]
+    last = g["next_obs"][key][-1:] if "next_obs" in g and key in g["next_obs"] else frames[-1:]
+    out.append(encoder(last).detach().float().cpu().numpy())
+    return np.concatenate(out).astype(np.float32)
+
+
+def load_sequences(
+    path: str | os.PathLike,
+    spec_keys: list[str],
+    filter_key: str | None,
+    encoder: FrameEncoder | None = None,
+    camera: str | None = None,
+) -> tuple[Sequences, list[int], dict]:
+    """Read a split into tensors. Returns the sequences, each key's width, and the file's env_args.
+    With `encoder`, the landmark key is computed from `obs/<camera>_image` instead of read."""
+    with open_dataset(path) as f:
+        env_args = read_env_args(f)
+        names = split_names(f, path, filter_key)
+        if not names:
+            raise DatasetError(path, f"filter key '{filter_key}' lists no demos", "choose another --filter-key", key=f"mask/{filter_key}")
+        obs_rows, acts, rews, dones, lengths, dims = [], [], [], [], [], None
+        for name in names:
+            g = f["data"][name]
+            parts = [_encode_frames(g, path, name, camera, encoder) if (encoder is not None and k == LANDMARK_KEY)
+                     else _read_obs(g, path, name, k) for k in spec_keys]
+            widths = [p.shape[1] for p in parts]
+            if dims is None:
+                dims = widths
+            elif widths != dims:
+                bad = next(k for k, a, b in zip(spec_keys, widths, dims) if a != b)
+                raise DatasetError(path, f"observation width {widths[spec_keys.index(bad)]} differs from earlier demos' {dims[spec_keys.index(bad)]}",
+                                   "every demo must store the same observation shapes", demo=name, key=f"obs/{bad}")
+            n = len(g["actions"])
+            obs_rows.append(np.concatenate(parts, axis=1))
+            acts.append(g["actions"][()].astype(np.float32).reshape(n, -1))
+            rews.append(g["rewards"][()].astype(np.float32) if "rewards" in g else np.zeros(n, np.float32))
+            dones.append(g["dones"][()].astype(np.float32) if "dones" in g else np.zeros(n, np.float32))
+            lengths.append(n)
+    lengths_t = torch.tensor(lengths, dtype=torch.int64)
+    zero = torch.zeros(1, dtype=torch.int64)
+    seq = Sequences(
+        obs=torch.from_numpy(np.concatenate(obs_rows)), actions=torch.from_numpy(np.concatenate(acts)),
+        rewards=torch.from_numpy(np.concatenate(rews)), dones=torch.from_numpy(np.concatenate(dones)),
+        lengths=lengths_t, obs_start=torch.cat([zero, (lengths_t + 1).cumsum(0)[:-1]]),
+        act_start=torch.cat([zero, lengths_t.cumsum(0)[:-1]]), names=list(names),
+    )
+    return seq, dims, env_args
+
+
+class WindowSampler:
+    """Random length-T windows of a `Sequences`, gathered in one indexing operation per field."""
+
+    def __init__(self, seq: Sequences, seq_length: int):
+        self.seq = seq
+        self.T = seq_length
+        num_starts = (seq.lengths - seq_length).clamp(min=0) + 1  # starts 0..N-T, or one padded window
+        self.start_demo = torch.repeat_interleave(torch.arange(len(seq.lengths)), num_starts)
+        self.start_t = torch.cat([torch.arange(int(k)) for k in num_starts])
+
+    def __len__(self) -> int:
+        return len(self.start_t)
+
+    def window(self, index: torch.Tensor) -> dict[str, torch.Tensor]:
+        """Windows number `index` (B,): obs (B, T+1, D), actions (B, T, A), rewards/dones/mask (B, T)."""
+        s = self.seq
+        d, t = self.start_demo[index], self.start_t[index]
+        n = s.lengths[d].unsqueeze(1)
+        k = torch.arange(self.T + 1).unsqueeze(0)
+        obs_idx = s.obs_start[d].unsqueeze(1) + torch.minimum(t.unsqueeze(1) + k, n)
+        steps = t.unsqueeze(1) + k[:, :-1]
+        mask = (steps < n).float()
+        act_idx = s.act_start[d].unsqueeze(1) + torch.minimum(steps, n - 1)
+        return {
+            "obs": s.obs[obs_idx], "actions": s.actions[act_idx],
+            "rewards": s.rewards[act_idx] * mask, "dones": s.dones[act_idx] * mask, "mask": mask,
+        }
+
+    def sample(self, batch_size: int, generator: torch.Generator) -> dict[str, torch.Tensor]:
+        return self.window(torch.randint(len(self), (batch_size,), generator=generator))
+
+
+class _Batches(IterableDataset):
+    """An endless stream of random batches; training length is the Trainer's max_steps."""
+
+    def __init__(self, sampler: WindowSampler, batch_size: int, seed: int):
+        self.sampler, self.batch_size = sampler, batch_size
+        self.generator = torch.Generator().manual_seed(seed)
+
+    def __iter__(self) -> Iterator[dict[str, torch.Tensor]]:
+        while True:
+            yield self.sampler.sample(self.batch_size, self.generator)
+
+
+@dataclass
+class DataConfig:
+    path: str
+    obs_mode: str = "low_dim"
+    obs_keys: list[str] | None = None
+    filter_key: str | None = "train"
+    seq_length: int = 10
+    batch_size: int = 100
+    seed: int = 0
+    landmark_ckpt: str | None = None
+
+
+def sha256_of(path: str | os.PathLike) -> str:
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+class SequenceDataModule(L.LightningDataModule):
+    """Loads the split once (in __init__, so the spec and statistics exist before the model is
+    built) and serves random windows."""
+
+    def __init__(self, cfg: DataConfig, encoder=None):
+        super().__init__()
+        self.cfg = cfg
+        with open_dataset(cfg.path) as f:
+            env_args = read_env_args(f)
+            data_attrs = dict(f["data"].attrs)
+        camera = image_size = ckpt = sha = None
+        if cfg.obs_mode == "image":
+            keys = [LANDMARK_KEY]
+            if encoder is not None:
+                camera, image_size, ckpt, sha = encoder.camera, int(encoder.image_size), cfg.landmark_ckpt, sha256_of(cfg.landmark_ckpt)
+            else:  # landmarks stored by the encode step: take the encoder's identity from the file
+                ckpt, sha = data_attrs.get("landmark_ckpt"), data_attrs.get("landmark_ckpt_sha256")
+                camera, image_size = data_attrs.get("landmark_camera"), data_attrs.get("landmark_image_size")
+                image_size = None if image_size is None else int(image_size)
+        elif cfg.obs_mode == "low_dim":
+            keys = list(cfg.obs_keys or default_obs_keys(env_args))
+        else:
+            raise ValueError(f"obs mode {cfg.obs_mode!r}: choose low_dim or image")
+        self.seq, dims, self.env_args = load_sequences(cfg.path, keys, cfg.filter_key, encoder, camera)
+        self.spec = ObsSpec(cfg.obs_mode, keys, dims, camera, image_size, ckpt, sha)
+        self.sampler = WindowSampler(self.seq, cfg.seq_length)
+
+    def obs_stats(self) -> tuple[torch.Tensor, torch.Tensor]:
+        """Mean and std of the training split's observations (std floored: constant dims stay finite)."""
+        return self.seq.obs.mean(0), self.seq.obs.std(0).clamp(min=1e-3)
+
+    def displacement_std(self, steps: int) -> torch.Tensor:
+        """Std of s_{t+steps} - s_t over every window start (raw units)."""
+        w = WindowSampler(self.seq, steps)
+        d, t = w.start_demo, w.start_t
+        end = self.seq.obs_start[d] + torch.minimum(t + steps, self.seq.lengths[d])
+        return (self.seq.obs[end] - self.seq.obs[self.seq.obs_start[d] + t]).std(0)
+
+    def train_dataloader(self) -> DataLoader:
+        # A resumed run draws fresh batches rather than replaying the first ones: the stream's seed
+        # includes the step the run restarts from.
+        step = self.trainer.global_step if self.trainer is not None else 0
+        return DataLoader(_Batches(self.sampler, self.cfg.batch_size, self.cfg.seed * 1_000_003 + step), batch_size=None)

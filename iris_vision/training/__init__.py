@@ -1,0 +1,1 @@
+"""Running a training job: the Trainer, its callbacks and the run directory."""

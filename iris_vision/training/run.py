@@ -1,0 +1,111 @@
+"""One training run, from a merged config to a run directory:
+
+    DIR/config.yaml          the merged config (as run)
+    DIR/metrics.csv          losses (and eval/* numbers) by step; hparams.yaml beside it
+    DIR/checkpoints/         step_<k>.ckpt every train.ckpt_every steps, last.ckpt (for --resume)
+    DIR/eval/                checkpoints scored by the evaluator, best.ckpt
+    DIR/policy.ckpt          the final policy
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Callable
+
+import lightning as L
+import torch
+import yaml
+from lightning.pytorch.callbacks import ModelCheckpoint, TQDMProgressBar
+from lightning.pytorch.loggers import CSVLogger
+
+from iris_vision.algos import PolicyModule, algo_class
+from iris_vision.data.files import atomic_output
+from iris_vision.data.robomimic_hdf5 import DatasetError
+from iris_vision.data.sequence import DataConfig, ObsSpec, SequenceDataModule
+from iris_vision.training.callbacks import AtomicCheckpointIO, EvalCallback, Evaluate
+
+
+def seq_length(algo: dict) -> int:
+    """Window length: the RNN/IRIS horizon, or the n-step transition, whichever is longer."""
+    return max(int(algo.get("horizon", 1)), int(algo.get("critic", {}).get("n_step", 1)))
+
+
+def rollout_evaluator(cfg: dict, progress: bool = False) -> Evaluate:
+    """The built-in evaluate(checkpoint) -> {success_rate, mean_success_length}: low-dim rollouts."""
+    from iris_vision.algos import load_policy
+    from iris_vision.eval.rollout import run_episodes, summarize
+
+    r = cfg["rollout"]
+
+    def evaluate(path: str) -> dict[str, float]:
+        policy = load_policy(path)
+        seeds = [r["seed"] + i for i in range(r["episodes"])]
+        return summarize(run_episodes(policy, policy.env_args, seeds, r["horizon"], r["num_envs"], progress=progress))
+
+    return evaluate
+
+
+def save_config(cfg: dict, path: Path) -> None:
+    with atomic_output(path) as tmp:
+        tmp.write_text(yaml.safe_dump(cfg, sort_keys=False))
+
+
+def train(cfg: dict, dataset: str | os.PathLike, out: str | os.PathLike, obs_mode: str = "low_dim",
+          landmark_ckpt: str | None = None, resume: bool = False, evaluate: Evaluate | None = None,
+          progress: bool = True, extra_callbacks: list[L.Callback] = ()) -> PolicyModule:
+    out = Path(out)
+    last = out / "checkpoints" / "last.ckpt"
+    if resume and not last.exists():
+        raise FileNotFoundError(f"{last}: nothing to resume (no last checkpoint); start without --resume")
+    if not resume and (out / "config.yaml").exists():
+        raise FileExistsError(f"{out} already holds a run; pass --resume to continue it, or choose another --out")
+    t = cfg["train"]
+    torch.set_num_threads(int(t["num_threads"]))
+    L.seed_everything(int(t["seed"]), workers=True, verbose=False)
+
+    encoder = None
+    if obs_mode == "image" and landmark_ckpt is not None:
+        from landmark.encoder import LandmarkEncoder  # only image runs need the landmark package
+
+        encoder = LandmarkEncoder.load(landmark_ckpt)
+    dm = SequenceDataModule(DataConfig(path=str(dataset), obs_mode=obs_mode, obs_keys=cfg["data"]["obs_keys"],
+                                       filter_key=cfg["data"]["filter_key"], seq_length=seq_length(cfg["algo"]),
+                                       batch_size=int(t["batch_size"]), seed=int(t["seed"]), landmark_ckpt=landmark_ckpt), encoder)
+    if resume:
+        saved = torch.load(last, map_location="cpu", weights_only=False)["hyper_parameters"]["spec"]
+        ObsSpec(**saved).check_matches(dm.spec, dataset)
+
+    model = algo_class(cfg["algo"]["name"])(algo=cfg["algo"], spec=dm.spec.to_dict(), action_dim=dm.seq.action_dim,
+                                            env_args=dm.env_args)
+    model.fit_stats(dm)
+    if obs_mode == "image" and (landmark_ckpt or dm.spec.landmark_ckpt):
+        ckpt = Path(landmark_ckpt or dm.spec.landmark_ckpt)
+        if ckpt.exists():
+            model.attach_encoder(ckpt)
+        elif dm.spec.landmark_sha256 is None:
+            raise DatasetError(dataset, f"names landmark checkpoint {ckpt}, which does not exist",
+                               "pass --landmark-ckpt with the encoder the landmarks were made with", key="data.attrs/landmark_ckpt")
+    save_config(cfg, out / "config.yaml")
+
+    callbacks: list[L.Callback] = [
+        ModelCheckpoint(dirpath=out / "checkpoints", filename="step_{step}", every_n_train_steps=int(t["ckpt_every"]),
+                        save_top_k=-1, save_last=True, auto_insert_metric_name=False),
+        *extra_callbacks,
+    ]
+    if progress:
+        callbacks.append(TQDMProgressBar(refresh_rate=max(1, int(t["log_every"]))))
+    if int(t["eval_every"]) > 0:
+        callbacks.append(EvalCallback(evaluate or rollout_evaluator(cfg), int(t["eval_every"]), out / "eval"))
+    trainer = L.Trainer(
+        max_steps=int(t["max_steps"]), precision=t["precision"], accelerator="cpu", devices=1,
+        logger=CSVLogger(out, name="", version=""), log_every_n_steps=int(t["log_every"]), callbacks=callbacks,
+        plugins=[AtomicCheckpointIO()], enable_progress_bar=progress, enable_model_summary=False,
+        num_sanity_val_steps=0, limit_val_batches=0,
+    )
+    trainer.fit(model, datamodule=dm, ckpt_path=str(last) if resume else None)
+    if trainer.interrupted:  # keep what was learnt; --resume continues from here
+        trainer.save_checkpoint(last)
+    else:
+        trainer.save_checkpoint(out / "policy.ckpt")
+    return model
