@@ -9,7 +9,8 @@
 Config: configs/iris/base.yaml, then configs/iris/<algo>.yaml, then each --config file (a task
 file such as configs/iris/graph_reach.yaml), then --set overrides; the merged config is saved as
 DIR/config.yaml. --resume continues DIR from its last checkpoint with the config saved there
-(--max-steps may raise the step budget). Writes DIR/policy.ckpt, periodic checkpoints, metrics.csv.
+(--max-steps may raise the step budget). Writes DIR/policy.ckpt, periodic checkpoints and
+DIR/logs/version_<k>/metrics.csv (one version per start or resume).
 """
 
 from __future__ import annotations

@@ -35,7 +35,7 @@ def tiny_config(algo: str, **train) -> dict:
 def line_demo(n: int, start: float, width: int = 2, last_done: bool = True) -> Demo:
     """obs/agent_pos row t = start + t (every column), action = a smooth function of the state, reward 1 at the end."""
     pos = (start + np.arange(n, dtype=np.float64))[:, None].repeat(width, 1)
-    actions = np.stack([np.sin(pos[:, 0] / 5), np.cos(pos[:, 0] / 7)], 1)
+    actions = np.stack([np.tanh((pos[:, 0] - 100) / 60), np.sin(pos[:, 0] / 40)], 1)
     rewards = np.zeros(n)
     rewards[-1] = 1.0
     dones = np.zeros(n, np.int64)

@@ -1,7 +1,7 @@
 """One training run, from a merged config to a run directory:
 
     DIR/config.yaml          the merged config (as run)
-    DIR/metrics.csv          losses (and eval/* numbers) by step; hparams.yaml beside it
+    DIR/logs/version_<k>/    metrics.csv (losses, eval/* numbers, by step) and hparams.yaml; k counts resumes
     DIR/checkpoints/         step_<k>.ckpt every train.ckpt_every steps, last.ckpt (for --resume)
     DIR/eval/                checkpoints scored by the evaluator, best.ckpt
     DIR/policy.ckpt          the final policy
@@ -99,7 +99,7 @@ def train(cfg: dict, dataset: str | os.PathLike, out: str | os.PathLike, obs_mod
         callbacks.append(EvalCallback(evaluate or rollout_evaluator(cfg), int(t["eval_every"]), out / "eval"))
     trainer = L.Trainer(
         max_steps=int(t["max_steps"]), precision=t["precision"], accelerator="cpu", devices=1,
-        logger=CSVLogger(out, name="", version=""), log_every_n_steps=int(t["log_every"]), callbacks=callbacks,
+        logger=CSVLogger(out, name="logs"), log_every_n_steps=int(t["log_every"]), callbacks=callbacks,
         plugins=[AtomicCheckpointIO()], enable_progress_bar=progress, enable_model_summary=False,
         num_sanity_val_steps=0, limit_val_batches=0,
     )

@@ -1,0 +1,113 @@
+"""scripts/train_iris.py end to end: run directory, resume, clear errors, image observations, the
+evaluator hook, and closed-loop Graph Reach rollouts."""
+
+import hashlib
+
+import numpy as np
+import pytest
+import torch
+import yaml
+
+import train_iris
+from iris_vision.algos import load_policy
+from iris_vision.data.robomimic_hdf5 import DatasetError
+from iris_vision.envs.graph_reach import GOAL, make_env_args
+from iris_vision.eval.rollout import run_episodes, summarize
+from iris_vision.training.run import train
+from iris_helpers import tiny_config, write_lines
+
+SMALL = ["--set", "train.batch_size=16", "--set", "train.log_every=5", "--set", "train.precision=32-true", "--set", "train.ckpt_every=5",
+         "--set", "algo.actor.lstm_hidden=16", "--set", "algo.actor.lstm_layers=1", "--set", "algo.goal.hidden=[16]",
+         "--set", "algo.horizon=4", "--quiet"]
+
+
+@pytest.fixture(scope="module")
+def lines(tmp_path_factory):
+    return write_lines(tmp_path_factory.mktemp("d") / "lines.hdf5", lengths=(30, 25, 3))
+
+
+def step_of(path):
+    return torch.load(path, map_location="cpu", weights_only=False)["global_step"]
+
+
+def test_run_directory_and_resume(lines, tmp_path):
+    out = tmp_path / "run"
+    argv = ["--dataset", str(lines), "--algo", "iris_no_goal_vae", "--out", str(out), "--max-steps", "10", "--seed", "3"] + SMALL
+    assert train_iris.main(argv) == 0
+    cfg = yaml.safe_load((out / "config.yaml").read_text())
+    assert cfg["train"]["batch_size"] == 16 and cfg["algo"]["horizon"] == 4 and cfg["train"]["seed"] == 3
+    assert step_of(out / "policy.ckpt") == 10 and (out / "checkpoints" / "step_5.ckpt").exists()
+    assert (out / "logs" / "version_0" / "metrics.csv").exists()
+    assert train_iris.main(argv) == 2  # the directory holds a run: refuse to overwrite it
+    assert train_iris.main(["--dataset", str(lines), "--out", str(out), "--resume", "--max-steps", "20", "--quiet"]) == 0
+    assert step_of(out / "policy.ckpt") == 20
+    assert (out / "logs" / "version_1" / "metrics.csv").exists()  # the first run's log is kept
+    assert not list(out.rglob("*.partial"))
+
+
+def test_resume_with_other_observation_widths_is_a_clear_error(lines, tmp_path, capsys):
+    out = tmp_path / "run"
+    assert train_iris.main(["--dataset", str(lines), "--algo", "iris_no_goal_vae", "--out", str(out), "--max-steps", "5"] + SMALL) == 0
+    wider = write_lines(tmp_path / "wide.hdf5", lengths=(20,), width=3)
+    assert train_iris.main(["--dataset", str(wider), "--out", str(out), "--resume", "--max-steps", "10", "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "'obs/agent_pos'" in err and "checkpoint has 2, data has 3" in err and "fix:" in err
+
+
+def test_unknown_override_is_refused(lines, tmp_path, capsys):
+    assert train_iris.main(["--dataset", str(lines), "--out", str(tmp_path / "r"), "--set", "train.batch_sise=3"]) == 2
+    assert "train.batch_sise" in capsys.readouterr().err
+
+
+def test_image_observations_from_stored_landmarks(tmp_path):
+    ckpt = tmp_path / "landmark.ckpt"
+    ckpt.write_bytes(b"encoder weights")
+    sha = hashlib.sha256(ckpt.read_bytes()).hexdigest()
+    rng = np.random.default_rng(0)
+    path = write_lines(tmp_path / "lm.hdf5", lengths=(20, 15), extra_obs={"landmarks": lambda n: rng.uniform(-1, 1, (n, 32)).astype(np.float32)},
+                       attrs={"landmark_ckpt": str(ckpt), "landmark_ckpt_sha256": sha})
+    model = train(tiny_config("iris", max_steps=5), path, tmp_path / "run", obs_mode="image", progress=False)
+    assert model.spec.mode == "image" and model.spec.keys == ["landmarks"] and model.spec.dim == 32
+    policy = load_policy(tmp_path / "run" / "policy.ckpt")
+    assert policy.spec.landmark_sha256 == sha
+    assert policy.encoder_blob["sha256"] == sha and policy.encoder_blob["bytes"] == b"encoder weights"  # self-contained
+    assert policy.select_action({"landmarks": np.zeros((3, 32))}).shape == (3, 2)
+
+
+def test_eval_callback_keeps_the_best_checkpoint(lines, tmp_path):
+    scores = iter([10.0, 70.0, 30.0])
+    seen = []
+
+    def evaluate(path):
+        seen.append(path)
+        return {"success_rate": next(scores)}
+
+    cfg = tiny_config("bc", max_steps=15, eval_every=5)
+    train(cfg, lines, tmp_path / "run", evaluate=evaluate, progress=False)
+    assert [p.rsplit("/", 1)[1] for p in seen] == ["step_5.ckpt", "step_10.ckpt", "step_15.ckpt"]
+    assert step_of(tmp_path / "run" / "eval" / "best.ckpt") == 10
+
+
+class _StraightToGoal:
+    """A scripted stand-in for a policy: full speed towards the goal."""
+
+    class spec:
+        keys = ["agent_pos"]
+
+    def reset(self):
+        pass
+
+    def select_action(self, obs):
+        d = GOAL - obs["agent_pos"]
+        return d / np.abs(d).max(axis=1, keepdims=True)
+
+
+def test_graph_reach_rollouts_end_at_success_or_horizon():
+    seeds = [0, 1, 2]
+    ok = run_episodes(_StraightToGoal(), make_env_args(), seeds, horizon=2000, num_envs=2, progress=False)
+    assert [e.seed for e in ok] == seeds and all(e.success for e in ok)
+    assert len({e.length for e in ok}) == 1 and 1300 < ok[0].length < 1400  # (4 - 0.1) / 0.0029 steps
+    short = run_episodes(_StraightToGoal(), make_env_args(), seeds, horizon=100, num_envs=3, progress=False)
+    assert summarize(short) == {"success_rate": 0.0, "mean_success_length": pytest.approx(float("nan"), nan_ok=True),
+                                "episodes": 3.0}
+    assert all(e.length == 100 for e in short)
