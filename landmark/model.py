@@ -2,8 +2,8 @@
 
     target frame ──► PoseEncoder ──► K heatmaps (32x32) ──► spatial softmax ──► (B, K, 2) landmarks
     source frame ──► AppearanceEncoder ──► features (32x32)            │
-                                        └──────────► Decoder ◄── Gaussian part maps at 32, 64, 128 px
-                                                        └──► reconstruction of the target frame
+                                        └──────────► Decoder ◄── Gaussian part maps at 32 and 64 px
+                                                        └──► reconstruction of the target frame (128 px by pixel shuffle)
 
 Appearance comes only from the source frame and geometry only from the target's landmarks, so
 everything that moves between the two (arm, gripper, cube) must pass through the coordinates.
@@ -60,8 +60,8 @@ class Decoder(nn.Module):
         self.size = cfg.image_size
         self.at32 = nn.Sequential(conv(w + k, w), conv(w, w))
         self.at64 = conv(w + k, 32)
-        self.at128 = conv(32 + k, 8)
-        self.rgb = nn.Conv2d(8, 3, 3, 1, 1)
+        # 64 px -> 128 px RGB by pixel shuffle: a conv at 128 px would cost more than the rest of the decoder.
+        self.rgb = nn.Sequential(nn.Conv2d(32 + k, 12, 3, 1, 1), nn.PixelShuffle(2))
 
     def forward(self, appearance: torch.Tensor, landmarks: torch.Tensor) -> torch.Tensor:
         channels_last = appearance.is_contiguous(memory_format=torch.channels_last) and not appearance.is_contiguous()
@@ -71,9 +71,9 @@ class Decoder(nn.Module):
             return maps.contiguous(memory_format=torch.channels_last) if channels_last else maps
 
         h = self.at32(torch.cat([appearance, parts(self.size // 4)], 1))
-        h = self.at64(torch.cat([F.interpolate(h, scale_factor=2.0, mode="bilinear"), parts(self.size // 2)], 1))
-        h = self.at128(torch.cat([F.interpolate(h, scale_factor=2.0, mode="bilinear"), parts(self.size)], 1))
-        return torch.sigmoid(self.rgb(h))
+        p64 = parts(self.size // 2)
+        h = self.at64(torch.cat([F.interpolate(h, scale_factor=2.0, mode="bilinear"), p64], 1))
+        return torch.sigmoid(self.rgb(torch.cat([h, p64], 1)))
 
 
 class LandmarkAutoencoder(nn.Module):

@@ -47,7 +47,7 @@ class LandmarkModule(L.LightningModule):
     def losses(self, target_u8: torch.Tensor, source_u8: torch.Tensor, augment: bool) -> dict[str, torch.Tensor]:
         c, cl = self.loss_cfg, self.hparams.channels_last
         target, source = to_float(target_u8, cl), to_float(source_u8, cl)
-        shape_in = self.jitter(target) if augment else target
+        shape_in = self.jitter(target) if augment else target  # one jitter serves both shape passes
         landmarks, recon = self.model(shape_in, source)
         weights = losses.motion_weights(target, source, self.background, c["background_floor"])
         out = {"reconstruction": losses.weighted_reconstruction(recon.float(), target, weights, c["scales"], c["ssim"])}
@@ -55,7 +55,7 @@ class LandmarkModule(L.LightningModule):
             a = self.aug
             warp = random_tps(len(target), target.device, rotation=a["tps_rotation"], scale=tuple(a["tps_scale"]),
                               translation=a["tps_translation"], jitter=a["tps_jitter"])
-            warped_landmarks = self.model.pose(warp_images(self.jitter(target), warp))
+            warped_landmarks = self.model.pose(warp_images(shape_in, warp))
             out["equivariance"] = c["equivariance"] * losses.equivariance(landmarks, warp_points(warped_landmarks, warp))
         if c["separation"]:
             out["separation"] = c["separation"] * losses.separation(landmarks, c["separation_std"])

@@ -16,7 +16,7 @@ model:
 loss:
   background_floor: 0.1
   scales: 3
-  ssim: 0.5
+  ssim: 0.0              # (1 - SSIM) weight; 0: off (costs ~15 % of a step)
   equivariance: 1.0
   separation: 0.0
   separation_std: 0.05
@@ -30,12 +30,12 @@ optim:
   lr: 1.0e-3
   weight_decay: 0.0
 trainer:
-  max_steps: 4000
+  max_steps: 800
   precision: 32-true
   channels_last: true
   compile: false
   gradient_clip_val: 1.0
-  val_every_steps: 500
-  checkpoint_every_steps: 1000
+  val_every_steps: 200
+  checkpoint_every_steps: 200
   accelerator: auto
   seed: 0

@@ -1,0 +1,81 @@
+#!/usr/bin/env python
+"""Landmark training speed: images/s of training steps, the model as configured against plain fp32 eager.
+
+    python benchmarks/bench_landmark.py --dataset data/lift_images.hdf5 [--config configs/landmark/lift.yaml]
+        [--steps 20] [--variants baseline,channels_last,compile,bf16]
+
+Every variant runs the same training step (jitter, TPS warp, pose/appearance/decoder forward,
+losses, backward, Adam) on the same real batches, in this one process, after warm-up steps
+(compilation included in warm-up). Ratios are against `baseline`: fp32, NCHW, eager.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import time
+from pathlib import Path
+
+import torch
+
+ROOT = Path(__file__).resolve().parents[1]
+VARIANTS = {
+    "baseline": dict(channels_last=False, compile=False, bf16=False),
+    "channels_last": dict(channels_last=True, compile=False, bf16=False),
+    "compile": dict(channels_last=True, compile=True, bf16=False),
+    "bf16": dict(channels_last=True, compile=False, bf16=True),
+}
+
+
+def images_per_second(cfg: dict, dataset: str, variant: dict, steps: int, warmup: int) -> float:
+    from landmark.train import build
+
+    cfg = {**cfg, "trainer": {**cfg["trainer"], "channels_last": variant["channels_last"], "compile": variant["compile"]}}
+    torch.manual_seed(0)
+    module, dm = build(cfg, dataset, progress=False)
+    dm.setup()
+    module.background.copy_(dm.background())
+    opt = module.configure_optimizers()
+    batches = iter(dm.train_dataloader())
+    autocast = torch.autocast("cpu", dtype=torch.bfloat16) if variant["bf16"] else contextlib.nullcontext()
+
+    def step() -> None:
+        opt.zero_grad(set_to_none=True)
+        with autocast:
+            loss = module.losses(*next(batches), augment=True)["loss"]
+        loss.backward()
+        opt.step()
+
+    for _ in range(warmup):
+        step()
+    start = time.perf_counter()
+    for _ in range(steps):
+        step()
+    return steps * cfg["data"]["batch_size"] / (time.perf_counter() - start)
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--dataset", required=True)
+    p.add_argument("--config", default=str(ROOT / "configs/landmark/lift.yaml"))
+    p.add_argument("--steps", type=int, default=20)
+    p.add_argument("--warmup", type=int, default=3)
+    p.add_argument("--variants", default="baseline,channels_last,compile,bf16")
+    args = p.parse_args()
+
+    from landmark.config import load_config
+
+    cfg = load_config(args.config)
+    shipped = cfg["trainer"]
+    print(f"torch {torch.__version__}, {torch.get_num_threads()} threads, batch {cfg['data']['batch_size']}, "
+          f"{args.steps} timed steps; shipped: channels_last={shipped['channels_last']} compile={shipped['compile']} "
+          f"precision={shipped['precision']}")
+    results = {}
+    for name in args.variants.split(","):
+        results[name] = images_per_second(cfg, args.dataset, VARIANTS[name], args.steps, args.warmup + 2 * VARIANTS[name]["compile"])
+        ratio = results[name] / results["baseline"] if "baseline" in results else float("nan")
+        print(f"{name:>14}: {results[name]:6.1f} images/s  ({ratio:.2f}x baseline)", flush=True)
+
+
+if __name__ == "__main__":
+    main()
