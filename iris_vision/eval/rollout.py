@@ -1,7 +1,7 @@
 """Closed-loop episodes with a policy on low-dim observations (Graph Reach, robosuite state).
 
 Episodes run in groups of `num_envs` environments stepped in lockstep, so each policy call is
-one batch; an episode ends at its first success or at `horizon` steps. Finished environments
+one batch (the torch seed is set from the group's first episode seed, so results repeat); an episode ends at its first success or at `horizon` steps. Finished environments
 keep their last observation in the batch (the policy's batch shape stays fixed) but are not
 stepped. Image observations (render -> landmarks) are the evaluator's job (issue 6).
 """
@@ -11,6 +11,7 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass
 
 import numpy as np
+import torch
 from tqdm import tqdm
 
 from iris_vision.envs.graph_reach import ENV_TYPE as GRAPH_REACH_TYPE
@@ -47,6 +48,7 @@ def run_episodes(policy, env_args: dict, seeds: list[int], horizon: int, num_env
         for start in range(0, len(seeds), len(envs)):
             group = seeds[start:start + len(envs)]
             obs = [env.reset(seed=s) for env, s in zip(envs, group)]
+            torch.manual_seed(group[0])  # stochastic policies (goal and action samples) repeat too
             policy.reset()
             done = np.zeros(len(group), bool)
             success = np.zeros(len(group), bool)

@@ -10,6 +10,7 @@
 from __future__ import annotations
 
 import os
+import warnings
 from pathlib import Path
 from typing import Callable
 
@@ -97,6 +98,8 @@ def train(cfg: dict, dataset: str | os.PathLike, out: str | os.PathLike, obs_mod
         callbacks.append(TQDMProgressBar(refresh_rate=max(1, int(t["log_every"]))))
     if int(t["eval_every"]) > 0:
         callbacks.append(EvalCallback(evaluate or rollout_evaluator(cfg), int(t["eval_every"]), out / "eval"))
+    # Checkpoints hold the state after each step, which is what resuming needs.
+    warnings.filterwarnings("ignore", message=".*no pre-optimization state was saved.*")
     trainer = L.Trainer(
         max_steps=int(t["max_steps"]), precision=t["precision"], accelerator="cpu", devices=1,
         logger=CSVLogger(out, name="logs"), log_every_n_steps=int(t["log_every"]), callbacks=callbacks,
