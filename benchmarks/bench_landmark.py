@@ -6,7 +6,8 @@
 
 Every variant runs the same training step (jitter, TPS warp, pose/appearance/decoder forward,
 losses, backward, Adam) on the same real batches, in this one process, after warm-up steps
-(compilation included in warm-up). Ratios are against `baseline`: fp32, NCHW, eager.
+(compilation included in warm-up). Ratios are against `baseline`: fp32, NCHW, eager, with the
+thin-plate spline evaluated at every pixel (kornia's warp_image_tps).
 """
 
 from __future__ import annotations
@@ -19,18 +20,21 @@ from pathlib import Path
 import torch
 
 ROOT = Path(__file__).resolve().parents[1]
+# baseline: what a plain implementation does: fp32, NCHW, eager, the spline evaluated at every pixel.
 VARIANTS = {
-    "baseline": dict(channels_last=False, compile=False, bf16=False),
-    "channels_last": dict(channels_last=True, compile=False, bf16=False),
-    "compile": dict(channels_last=True, compile=True, bf16=False),
-    "bf16": dict(channels_last=True, compile=False, bf16=True),
+    "baseline": dict(channels_last=False, compile=False, bf16=False, tps_lattice=None),
+    "tps_lattice": dict(channels_last=False, compile=False, bf16=False, tps_lattice=32),
+    "channels_last": dict(channels_last=True, compile=False, bf16=False, tps_lattice=32),
+    "compile": dict(channels_last=True, compile=True, bf16=False, tps_lattice=32),
+    "bf16": dict(channels_last=True, compile=False, bf16=True, tps_lattice=32),
 }
 
 
 def images_per_second(cfg: dict, dataset: str, variant: dict, steps: int, warmup: int) -> float:
     from landmark.train import build
 
-    cfg = {**cfg, "trainer": {**cfg["trainer"], "channels_last": variant["channels_last"], "compile": variant["compile"]}}
+    cfg = {**cfg, "trainer": {**cfg["trainer"], "channels_last": variant["channels_last"], "compile": variant["compile"]},
+           "augment": {**cfg["augment"], "tps_lattice": variant["tps_lattice"]}}
     torch.manual_seed(0)
     module, dm = build(cfg, dataset, progress=False)
     dm.setup()
@@ -60,7 +64,7 @@ def main() -> None:
     p.add_argument("--config", default=str(ROOT / "configs/landmark/lift.yaml"))
     p.add_argument("--steps", type=int, default=20)
     p.add_argument("--warmup", type=int, default=3)
-    p.add_argument("--variants", default="baseline,channels_last,compile,bf16")
+    p.add_argument("--variants", default=",".join(VARIANTS))
     args = p.parse_args()
 
     from landmark.config import load_config

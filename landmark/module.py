@@ -18,7 +18,7 @@ LOSS_DEFAULTS = {
     "separation_std": 0.05,
 }
 AUGMENT_DEFAULTS = {"jitter": [0.4, 0.4, 0.4, 0.3], "tps_rotation": 0.39, "tps_scale": [1.05, 1.15],
-                    "tps_translation": 0.156, "tps_jitter": 0.031}
+                    "tps_translation": 0.156, "tps_jitter": 0.031, "tps_lattice": 32}
 
 
 def to_float(frames: torch.Tensor, channels_last: bool) -> torch.Tensor:
@@ -55,7 +55,7 @@ class LandmarkModule(L.LightningModule):
             a = self.aug
             warp = random_tps(len(target), target.device, rotation=a["tps_rotation"], scale=tuple(a["tps_scale"]),
                               translation=a["tps_translation"], jitter=a["tps_jitter"])
-            warped_landmarks = self.model.pose(warp_images(shape_in, warp))
+            warped_landmarks = self.model.pose(warp_images(shape_in, warp, a["tps_lattice"]))
             out["equivariance"] = c["equivariance"] * losses.equivariance(landmarks, warp_points(warped_landmarks, warp))
         if c["separation"]:
             out["separation"] = c["separation"] * losses.separation(landmarks, c["separation_std"])

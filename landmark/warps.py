@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import kornia
 import torch
-from kornia.geometry.transform import get_tps_transform, warp_points_tps
+from kornia.geometry.transform import get_tps_transform, warp_image_tps, warp_points_tps
 from torch.nn import functional as F
 
 from landmark.spatial import pixel_centres
@@ -61,18 +61,20 @@ def random_tps(
     return TPSWarp(out_pts.contiguous(), kernel_weights, affine_weights)
 
 
-def warp_images(images: torch.Tensor, warp: TPSWarp, grid_size: int = 32) -> torch.Tensor:
+def warp_images(images: torch.Tensor, warp: TPSWarp, lattice: int | None = 32) -> torch.Tensor:
     """(B, C, H, W) -> the images seen through the warp (border pixels repeat outside).
 
-    The spline is evaluated on a grid_size^2 lattice and the sampling grid upsampled bilinearly:
-    a TPS is smooth, and evaluating it at every pixel (kornia's warp_image_tps) costs B x H x W x
-    100 kernel terms, 30x the time of the rest of a training step's augmentation here.
+    With `lattice`, the spline is evaluated on a lattice x lattice grid and the sampling grid
+    upsampled bilinearly: a TPS is smooth, and evaluating it at every pixel (lattice=None,
+    kornia's warp_image_tps) costs B x H x W x 100 kernel terms, 8x the time here.
     """
+    if lattice is None:
+        return warp_image_tps(images, warp.centres, warp.kernel_weights, warp.affine_weights, padding_mode="border")
     b, _, h, w = images.shape
-    lattice = pixel_centres(grid_size, images.device)
-    ys, xs = torch.meshgrid(lattice, lattice, indexing="ij")
+    g = pixel_centres(lattice, images.device)
+    ys, xs = torch.meshgrid(g, g, indexing="ij")
     points = torch.stack([xs.ravel(), ys.ravel()], -1).expand(b, -1, -1)
-    coarse = warp_points(points, warp).reshape(b, grid_size, grid_size, 2).permute(0, 3, 1, 2)
+    coarse = warp_points(points, warp).reshape(b, lattice, lattice, 2).permute(0, 3, 1, 2)
     grid = F.interpolate(coarse, size=(h, w), mode="bilinear", align_corners=False).permute(0, 2, 3, 1)
     return F.grid_sample(images, grid.to(images.dtype), mode="bilinear", padding_mode="border", align_corners=False)
 

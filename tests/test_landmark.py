@@ -181,3 +181,12 @@ def test_checkpoint_that_does_not_match_the_dataset_is_a_clear_error(trained, re
     assert not (tmp_path / "x.hdf5").exists() and not (tmp_path / "y.hdf5").exists()
     with pytest.raises(ValueError, match="expects \\(84, 84, 3\\) frames"):
         LandmarkEncoder.load(tmp_path / "small.ckpt")(np.zeros((1, 128, 128, 3), np.uint8))
+
+
+def test_lattice_warp_matches_the_per_pixel_spline():
+    gen = torch.Generator().manual_seed(3)
+    images = torch.rand(4, 3, 128, 128, generator=gen)
+    images = torch.nn.functional.avg_pool2d(images, 9, 1, 4)  # smooth, like rendered frames at this scale
+    warp = random_tps(4, torch.device("cpu"), generator=gen)
+    exact, fast = warp_images(images, warp, lattice=None), warp_images(images, warp, lattice=32)
+    assert (exact - fast).abs().mean() < 2e-3 and not torch.allclose(exact, images, atol=1e-2)

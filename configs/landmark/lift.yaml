@@ -26,6 +26,7 @@ augment:
   tps_scale: [1.05, 1.15]
   tps_translation: 0.156         # 10 px of 128 (normalised units: 2 = image width)
   tps_jitter: 0.031              # 2 px of 128
+  tps_lattice: 32                # spline evaluated on 32x32 points, upsampled (null: at every pixel, 8x slower)
 optim:
   lr: 1.0e-3
   weight_decay: 0.0
