@@ -35,11 +35,7 @@ def pretrain(cfg: dict, dataset: str | os.PathLike, out: str | os.PathLike, prog
     t = cfg["trainer"]
     L.seed_everything(t["seed"], workers=True, verbose=False)
     module, dm = build(cfg, dataset, progress)
-    loggers = [CSVLogger(out, name="logs")]
-    try:
-        loggers.append(TensorBoardLogger(out, name="tensorboard"))
-    except ModuleNotFoundError:  # tensorboard is optional; CSV always
-        pass
+    loggers = [CSVLogger(out, name="logs"), TensorBoardLogger(out, name="tensorboard")]
     checkpoints = ModelCheckpoint(dirpath=out / "checkpoints", filename="step_{step:06d}", auto_insert_metric_name=False,
                                   every_n_train_steps=t["checkpoint_every_steps"], save_top_k=-1, save_last=True)
     trainer = L.Trainer(
