@@ -1,0 +1,13 @@
+# Evaluation protocol (DESIGN §8): a fixed horizon per task; episode i uses seed + i.
+#   python scripts/evaluate.py --ckpt policy.ckpt [--episodes 100] [--horizon H] [--set num_envs=5]
+episodes: 100
+seed: 1000
+workers: 1
+num_envs: 10          # episodes stepped in lockstep per group (one batched policy call per step)
+video: 0
+fast_render: true     # image policies: the training frames' render_spec (fast meshes, 2 mm)
+max_error_mm: 2.0
+horizons:             # by robosuite env_name; scripted demos: Lift 82-682 steps (mean 221), Graph Reach 1823-9138
+  Lift: 500
+  PickPlaceCan: 700
+  GraphReach: 10000

@@ -1,0 +1,520 @@
+"""Closed-loop evaluation, as the paper scored its models (DESIGN §8).
+
+Episode i of an evaluation uses seed `seed + i`, so every model faces the same task instances.
+Episodes run in fixed groups of `num_envs` environments stepped in lockstep (one batched policy
+call per step); group k is always episodes k*num_envs .. and its torch generator is seeded from
+its first episode's seed, so the results do not depend on how many workers share the groups.
+
+Observations are what the policy was trained on: low-dim state keys, or, for `--obs image`
+policies, a frame rendered live with the camera/size/fast-mesh settings the training frames were
+made with (`env.render()` gives the same pixels a replayed dataset frame has) and encoded by the
+checkpoint's landmark encoder into `landmarks` (B, 32).
+
+Workers are spawned processes, each with its own environments and GL context. The parent hands
+one group at a time to an idle worker and so always knows what each worker is running: if a worker
+dies (segfault, OOM kill), that group's episodes are recorded with an error, a new worker takes
+its place, and the evaluation goes on. An exception inside an episode is recorded the same way.
+An error is never a success and never silently dropped (metrics count `errors`).
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import os
+import queue
+import time
+import traceback
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any, Callable, Union
+
+import numpy as np
+import yaml
+
+from iris_vision.envs.graph_reach import ENV_TYPE as GRAPH_REACH_TYPE
+from iris_vision.eval.metrics import EpisodeResult, summarize
+
+HORIZONS_FILE = Path(__file__).resolve().parents[2] / "configs" / "eval.yaml"
+PROGRESS_EVERY = 50  # steps between progress messages from a worker
+MAX_VIDEO_FRAMES = 1000  # longer episodes are subsampled in time (Graph Reach runs ~10^4 steps)
+
+PolicySource = Union[str, os.PathLike, Callable[[], Any]]  # a checkpoint, or a picklable factory
+
+
+class EvaluationError(RuntimeError):
+    """The evaluation cannot run at all (bad checkpoint, missing encoder, env that cannot be built)."""
+
+
+@dataclass
+class EvalConfig:
+    episodes: int = 100
+    seed: int = 1000  # episode i uses seed + i
+    horizon: int | None = None  # None: the task's horizon from configs/eval.yaml
+    workers: int = 1  # processes; 0 runs in this process (no crash isolation)
+    num_envs: int = 10  # episodes stepped in lockstep per group
+    video: int = 0  # record the first `video` episodes (MP4 + contact sheet row)
+    out: str | None = None  # where videos go (the caller writes metrics.json)
+    fast_render: bool = True  # image policies: must match the training frames' render_spec
+    max_error_mm: float = 2.0
+    backend: str = "auto"  # OpenGL backend: auto, egl, osmesa
+    progress: bool = True
+
+
+@dataclass
+class Evaluation:
+    metrics: dict[str, float]
+    episodes: list[EpisodeResult]
+    traces: dict[int, np.ndarray] = field(default_factory=dict)  # episode index -> (T+1, d) positions
+    sheet_rows: dict[int, np.ndarray] = field(default_factory=dict)  # episode index -> annotated thumbnails
+    trace_key: str | None = None
+    horizon: int = 0
+
+
+# ------------------------------------------------------------------------------------------------
+# Policies, environments, observations
+# ------------------------------------------------------------------------------------------------
+def load_source(source: PolicySource):
+    if callable(source):
+        return source()
+    from iris_vision.algos import load_policy
+
+    path = Path(source)
+    if not path.exists():
+        raise EvaluationError(f"{path}: no such checkpoint; train one with scripts/train_iris.py")
+    return load_policy(path)
+
+
+def task_horizon(env_args: dict) -> int:
+    """The fixed horizon for a task, from configs/eval.yaml (`horizons:` by env_name)."""
+    horizons = yaml.safe_load(HORIZONS_FILE.read_text())["horizons"]
+    name = env_args["env_name"]
+    if name not in horizons:
+        raise EvaluationError(f"{HORIZONS_FILE}: no horizon for task {name!r} (known: {sorted(horizons)}); "
+                              "add one there or pass --horizon")
+    return int(horizons[name])
+
+
+def make_env(env_args: dict, render):
+    if env_args.get("type") == GRAPH_REACH_TYPE:
+        from iris_vision.envs.graph_reach import GraphReachEnv
+
+        return GraphReachEnv(**env_args.get("env_kwargs", {}), image_size=render.size)
+    from iris_vision.envs.robosuite_env import RobosuiteEnv
+
+    return RobosuiteEnv(env_args, render=render)
+
+
+def current_goal(policy) -> np.ndarray | None:
+    """IRIS's held goal in raw observation units (B, D), or None for policies without one.
+
+    IRIS keeps the goal normalised in `_goal` (there is no public accessor yet)."""
+    goal = getattr(policy, "_goal", None)
+    if goal is None:
+        return None
+    return (goal.float() * policy.obs_std + policy.obs_mean).cpu().numpy()
+
+
+class Observer:
+    """Turns environment observations into the policy's input batch; renders and encodes for image policies."""
+
+    def __init__(self, policy, cfg: EvalConfig):
+        from iris_vision.render.renderer import RenderSpec
+
+        spec = policy.spec
+        self.keys = list(spec.keys)
+        self.image = getattr(spec, "mode", "low_dim") == "image"
+        self.encoder = None
+        if self.image:
+            self.encoder = policy.encoder
+            camera, size = self.encoder.camera, int(self.encoder.image_size)
+            if (spec.camera or camera) != camera or (spec.image_size or size) != size:
+                raise EvaluationError(f"the policy was trained on {spec.camera} {spec.image_size}px frames but its "
+                                      f"landmark encoder {self.encoder.checkpoint} reads {camera} {size}px")
+            self.render = RenderSpec(camera=camera, size=size, fast=cfg.fast_render, max_error_mm=cfg.max_error_mm)
+        else:  # frames only for videos
+            self.render = RenderSpec(fast=cfg.fast_render, max_error_mm=cfg.max_error_mm)
+
+    def observe(self, envs: list, raw: list[dict]) -> tuple[dict[str, np.ndarray], np.ndarray | None]:
+        """({key: (n, ...)}, frames (n, H, W, 3) or None) for these environments."""
+        if not self.image:
+            return {k: np.stack([np.asarray(o[k]) for o in raw]) for k in self.keys}, None
+        frames = np.stack([env.render() for env in envs])
+        return {"landmarks": self.encoder(frames).cpu().numpy()}, frames
+
+
+# ------------------------------------------------------------------------------------------------
+# The episode loop
+# ------------------------------------------------------------------------------------------------
+@dataclass
+class _Recording:
+    """One recorded episode: frames, and for image policies the landmarks seen and the goal held, per step."""
+
+    stride: int
+    frames: list = field(default_factory=list)
+    landmarks: list = field(default_factory=list)
+    goals: list = field(default_factory=list)
+
+    def add(self, frame: np.ndarray, landmarks: np.ndarray | None, goal: np.ndarray | None) -> None:
+        self.frames.append(frame)
+        if landmarks is not None:
+            self.landmarks.append(landmarks.reshape(-1, 2))
+            self.goals.append(goal.reshape(-1, 2) if goal is not None else np.full_like(self.landmarks[-1], np.nan))
+
+
+def run_group(policy, observer: Observer, envs: list, items: list[tuple[int, int]], horizon: int,
+              record: set[int] = frozenset(), on_steps: Callable[[int], None] | None = None,
+              video_dir: str | None = None, trace_key: str | None = None) -> tuple[list[EpisodeResult], dict, dict]:
+    """Run episodes `items` [(index, seed), ...] in lockstep, one per environment.
+
+    Returns the episode results, traces {index: (T+1, d)} and contact-sheet rows {index: images}.
+    An episode ends at its first success or after `horizon` steps; a finished environment keeps
+    its last observation in the batch (the policy's batch shape stays fixed) but is not stepped."""
+    import torch
+
+    n = len(items)
+    start = time.perf_counter()
+    raw = [env.reset(seed=seed) for env, (_, seed) in zip(envs, items)]
+    torch.manual_seed(items[0][1])  # goal and action samples repeat with the seed
+    policy.reset()
+    traces = {i: [np.asarray(raw[i][trace_key], np.float32)] for i in range(n)} if trace_key else {}
+    recs = {i: _Recording(stride=max(1, horizon // MAX_VIDEO_FRAMES)) for i, (index, _) in enumerate(items) if index in record}
+    batch: dict[str, np.ndarray] = {}
+    active = np.ones(n, bool)
+    success = np.zeros(n, bool)
+    length = np.zeros(n, int)
+    ended = np.zeros(n)
+    for t in range(horizon):
+        rows = np.flatnonzero(active)
+        obs, frames = observer.observe([envs[i] for i in rows], [raw[i] for i in rows])
+        for k, v in obs.items():
+            if k not in batch:
+                batch[k] = np.zeros((n, *v.shape[1:]), v.dtype)
+            batch[k][rows] = v
+        actions = policy.select_action(batch)
+        goal = current_goal(policy)
+        for j, i in enumerate(rows):
+            if i in recs and t % recs[i].stride == 0:
+                recs[i].add(frames[j] if frames is not None else envs[i].render(), batch.get("landmarks", [None] * n)[i],
+                            goal[i] if goal is not None and observer.image else None)
+            raw[i], _, ok, _ = envs[i].step(actions[i])
+            length[i] += 1
+            if trace_key:
+                traces[i].append(np.asarray(raw[i][trace_key], np.float32))
+            if ok or length[i] == horizon:
+                success[i], active[i], ended[i] = ok, False, time.perf_counter()
+        if on_steps is not None and (t + 1) % PROGRESS_EVERY == 0:
+            on_steps(PROGRESS_EVERY * len(rows))
+        if not active.any():
+            break
+    results = [EpisodeResult(index, seed, bool(success[i]), int(length[i]), float(ended[i] - start))
+               for i, (index, seed) in enumerate(items)]
+    sheet = {}
+    for i, rec in recs.items():
+        obs, frames = observer.observe([envs[i]], [raw[i]])  # the final state, success included
+        rec.add(frames[0] if frames is not None else envs[i].render(), obs.get("landmarks", [None])[0],
+                goal[i] if goal is not None and observer.image else None)
+        sheet[items[i][0]] = _write_video(rec, results[i], video_dir)
+    return results, {items[i][0]: np.stack(v) for i, v in traces.items()}, sheet
+
+
+def trace_key_for(env_args: dict) -> str:
+    """The position kept per step for path plots: the agent on Graph Reach, the end effector on robosuite."""
+    return "agent_pos" if env_args.get("type") == GRAPH_REACH_TYPE else "robot0_eef_pos"
+
+
+def _write_video(rec: _Recording, result: EpisodeResult, video_dir: str | None) -> np.ndarray:
+    from iris_vision.eval.video import annotate, caption, thumbnails, write_mp4
+
+    frames = annotate(np.stack(rec.frames), np.stack(rec.landmarks) if rec.landmarks else None,
+                      np.stack(rec.goals) if rec.goals else None)
+    if video_dir is not None:
+        write_mp4(Path(video_dir) / f"episode_{result.index:03d}.mp4", frames)
+    thumbs = thumbnails(frames)
+    status = f"success @{result.length}" if result.success else f"fail ({result.length} steps)"
+    thumbs[0] = caption(thumbs[0], f"ep {result.index} seed {result.seed}: {status}")
+    return thumbs
+
+
+# ------------------------------------------------------------------------------------------------
+# Workers
+# ------------------------------------------------------------------------------------------------
+class _Runner:
+    """One process's policy, observer and environments (built once, rebuilt after an episode error)."""
+
+    def __init__(self, source: PolicySource, env_args: dict, cfg: EvalConfig, horizon: int):
+        self.policy = load_source(source)
+        self.observer = Observer(self.policy, cfg)
+        self.env_args, self.cfg, self.horizon = env_args, cfg, horizon
+        self.record = set(range(cfg.video))
+        self.envs: list = []
+
+    def ensure_envs(self, n: int) -> None:
+        while len(self.envs) < n:
+            self.envs.append(make_env(self.env_args, self.observer.render))
+
+    def close_envs(self) -> None:
+        for env in self.envs:
+            if hasattr(env, "close"):
+                env.close()
+        self.envs = []
+
+    def run(self, items: list[tuple[int, int]], on_steps=None):
+        self.ensure_envs(len(items))
+        video_dir = str(Path(self.cfg.out) / "videos") if self.cfg.out else None
+        return run_group(self.policy, self.observer, self.envs[:len(items)], items, self.horizon, self.record, on_steps,
+                         video_dir, trace_key_for(self.env_args))
+
+
+def _error_results(items: list[tuple[int, int]], why: str) -> list[EpisodeResult]:
+    return [EpisodeResult(index, seed, False, 0, 0.0, error=why) for index, seed in items]
+
+
+def _worker_main(wid: int, source: PolicySource, env_args: dict, cfg: EvalConfig, horizon: int, backend: str,
+                 inbox, outbox) -> None:
+    # One thread each: the parallelism is the worker processes (oversubscribed cores run ~3x slower).
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    cores = (os.cpu_count() or 1) // max(cfg.workers, 1)
+    os.environ.setdefault("LP_NUM_THREADS", str(cores if cores > 1 else 0))  # llvmpipe rasteriser threads
+    from iris_vision.gl_backend import use_backend
+
+    use_backend(backend)  # the parent probed it
+    import torch
+
+    torch.set_num_threads(1)
+    try:
+        runner = _Runner(source, env_args, cfg, horizon)
+        runner.ensure_envs(1)
+    except Exception:
+        outbox.put(("fatal", wid, traceback.format_exc()))
+        return
+    outbox.put(("ready", wid))
+    while (task := inbox.get()) is not None:
+        gid, items = task
+        try:
+            results, traces, sheet = runner.run(items, lambda k: outbox.put(("steps", wid, k)))
+        except Exception as e:
+            outbox.put(("done", wid, gid, _error_results(items, f"{type(e).__name__}: {e}"), {}, {}, traceback.format_exc()))
+            runner.close_envs()  # an env that raised may be in any state: start the next group on fresh ones
+            continue
+        outbox.put(("done", wid, gid, results, traces, sheet, None))
+    runner.close_envs()
+
+
+class _Pool:
+    """Spawned workers, each with its own inbox, so the parent knows which group each one holds."""
+
+    def __init__(self, n: int, args: tuple):
+        self.ctx = mp.get_context("spawn")  # a forked child would inherit the parent's GL state
+        self.outbox = self.ctx.Queue()
+        self.args = args
+        self.procs: dict[int, Any] = {}
+        self.inboxes: dict[int, Any] = {}
+        self.next_id = 0
+        for _ in range(n):
+            self.spawn()
+
+    def spawn(self) -> int:
+        wid, self.next_id = self.next_id, self.next_id + 1
+        self.inboxes[wid] = self.ctx.Queue()
+        self.procs[wid] = self.ctx.Process(target=_worker_main, args=(wid, *self.args, self.inboxes[wid], self.outbox), daemon=True)
+        self.procs[wid].start()
+        return wid
+
+    def retire(self, wid: int) -> None:
+        self.procs.pop(wid).join(timeout=1)
+        self.inboxes.pop(wid)
+
+    def close(self) -> None:
+        for wid, p in list(self.procs.items()):
+            if p.is_alive():
+                self.inboxes[wid].put(None)
+        for p in self.procs.values():
+            p.join(timeout=10)
+            if p.is_alive():
+                p.terminate()
+
+
+def evaluate(source: PolicySource, cfg: EvalConfig = EvalConfig(), env_args: dict | None = None) -> Evaluation:
+    """Evaluate a checkpoint (or a policy factory) on episodes seed .. seed + episodes - 1."""
+    from tqdm import tqdm
+
+    from iris_vision.gl_backend import select_backend
+
+    backend = select_backend(cfg.backend)  # probed once here; workers reuse it
+    policy = load_source(source)  # early, clear errors (and the env_args and spec) before any worker starts
+    env_args = env_args or policy.env_args
+    horizon = int(cfg.horizon or task_horizon(env_args))
+    if cfg.episodes <= 0 or horizon <= 0:
+        raise ValueError("episodes and horizon must be positive")
+    if cfg.out:
+        cfg = replace(cfg, out=str(Path(cfg.out).resolve()))
+    seeds = [(i, cfg.seed + i) for i in range(cfg.episodes)]
+    groups = [seeds[k:k + cfg.num_envs] for k in range(0, len(seeds), max(1, cfg.num_envs))]
+    bar = tqdm(total=cfg.episodes, unit="ep", desc="evaluate", disable=not cfg.progress, smoothing=0.05)
+    done: dict[int, tuple] = {}
+    start = time.perf_counter()
+    steps = [0]
+
+    def tick(k: int) -> None:
+        steps[0] += k
+        bar.set_postfix_str(f"{steps[0] / (time.perf_counter() - start):.0f} steps/s", refresh=False)
+
+    def finish(gid: int, results, traces, sheet) -> None:
+        done[gid] = (results, traces, sheet)
+        bar.update(len(results))
+        ok = sum(r.success for g in done.values() for r in g[0])
+        errors = sum(r.error is not None for g in done.values() for r in g[0])
+        bar.set_postfix_str(f"{ok} ok, {errors} errors, {steps[0] / (time.perf_counter() - start):.0f} steps/s")
+
+    try:
+        if cfg.workers == 0:
+            runner = _Runner(lambda: policy, env_args, cfg, horizon)
+            try:
+                for gid, items in enumerate(groups):
+                    try:
+                        finish(gid, *runner.run(items, tick))
+                    except Exception as e:
+                        finish(gid, _error_results(items, f"{type(e).__name__}: {e}"), {}, {})
+                        runner.close_envs()
+            finally:
+                runner.close_envs()
+        else:
+            _run_pool(source, env_args, cfg, horizon, backend, groups, finish, tick)
+    finally:
+        bar.close()
+    wall = time.perf_counter() - start
+    results = sorted((r for g in done.values() for r in g[0]), key=lambda r: r.index)
+    traces = {k: v for g in done.values() for k, v in g[1].items()}
+    sheet = {k: v for g in done.values() for k, v in g[2].items()}
+    return Evaluation(summarize(results, wall), results, traces, sheet, trace_key_for(env_args), horizon)
+
+
+def _run_pool(source, env_args, cfg: EvalConfig, horizon: int, backend: str, groups: list, finish, tick) -> None:
+    pool = _Pool(min(cfg.workers, len(groups)), (source, env_args, cfg, horizon, backend))
+    todo = list(range(len(groups)))
+    busy: dict[int, int | None] = {wid: None for wid in pool.procs}  # worker -> group it holds
+    finished: set[int] = set()
+    idle_deaths = 0
+
+    def assign(wid: int) -> None:
+        if todo:
+            gid = todo.pop(0)
+            busy[wid] = gid
+            pool.inboxes[wid].put((gid, groups[gid]))
+        else:
+            busy[wid] = None
+
+    def handle(msg) -> None:
+        kind, wid = msg[0], msg[1]
+        if kind == "fatal":
+            raise EvaluationError(f"evaluation worker could not start:\n{msg[2]}")
+        if kind == "steps":
+            tick(msg[2])
+        elif kind == "ready":
+            assign(wid)
+        elif kind == "done":
+            gid, results, traces, sheet, tb = msg[2:]
+            if tb:
+                print(f"\nepisodes {[r.index for r in results]} raised:\n{tb}", flush=True)
+            finished.add(gid)
+            finish(gid, results, traces, sheet)
+            assign(wid)
+
+    try:
+        while len(finished) < len(groups):
+            try:
+                handle(pool.outbox.get(timeout=0.5))
+                continue
+            except queue.Empty:
+                pass
+            for wid in [w for w, p in pool.procs.items() if not p.is_alive()]:
+                while True:  # whatever the dead worker sent before it died counts
+                    try:
+                        handle(pool.outbox.get_nowait())
+                    except queue.Empty:
+                        break
+                gid = busy.pop(wid, None)
+                code = pool.procs[wid].exitcode
+                pool.retire(wid)
+                if gid is None:
+                    idle_deaths += 1
+                    if idle_deaths > 2:
+                        raise EvaluationError(f"evaluation workers keep dying before running an episode (last exit code {code})")
+                elif gid not in finished:
+                    finished.add(gid)
+                    finish(gid, _error_results(groups[gid], f"worker process died (exit code {code}) during this episode's group"), {}, {})
+                if todo:  # a replacement takes the dead worker's place
+                    busy[pool.spawn()] = None
+    finally:
+        pool.close()
+
+
+# ------------------------------------------------------------------------------------------------
+# Config and outputs
+# ------------------------------------------------------------------------------------------------
+def load_eval_config(path: str | os.PathLike = HORIZONS_FILE, overrides: list[str] = (), **fields) -> EvalConfig:
+    """configs/eval.yaml (or `path`), then `key=value` overrides, then explicit fields (None = keep)."""
+    from iris_vision.algos.config import apply_override
+
+    data = yaml.safe_load(Path(path).read_text()) or {}
+    data.pop("horizons", None)
+    for o in overrides:
+        apply_override(data, o)
+    known = set(EvalConfig.__dataclass_fields__)
+    unknown = sorted(set(data) - known)
+    if unknown:
+        raise KeyError(f"{path}: unknown evaluation settings {unknown} (known: {sorted(known)})")
+    data.update({k: v for k, v in fields.items() if v is not None})
+    return EvalConfig(**data)
+
+
+def _json_safe(x):
+    if isinstance(x, float) and x != x:
+        return None  # NaN (no successful episode): null in JSON
+    if isinstance(x, dict):
+        return {k: _json_safe(v) for k, v in x.items()}
+    if isinstance(x, list):
+        return [_json_safe(v) for v in x]
+    return x
+
+
+def write_outputs(ev: Evaluation, out: str | os.PathLike, info: dict | None = None) -> Path:
+    """DIR/metrics.json (metrics, `per_episode` records, `info`), DIR/traces.npz, DIR/contact_sheet.png."""
+    import json
+
+    from iris_vision.data.files import atomic_output
+    from iris_vision.eval.video import contact_sheet
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    if ev.traces:
+        with atomic_output(out / "traces.npz") as tmp:
+            with open(tmp, "wb") as f:
+                np.savez_compressed(f, key=np.array(ev.trace_key), **{f"ep_{i}": v for i, v in sorted(ev.traces.items())})
+    if ev.sheet_rows:
+        contact_sheet(out / "contact_sheet.png", [ev.sheet_rows[i] for i in sorted(ev.sheet_rows)])
+    record = {**ev.metrics, **(info or {}), "per_episode": [e.to_dict() for e in ev.episodes]}
+    path = out / "metrics.json"
+    with atomic_output(path) as tmp:
+        tmp.write_text(json.dumps(_json_safe(record), indent=1))
+    return path
+
+
+def read_traces(path: str | os.PathLike) -> tuple[str, dict[int, np.ndarray]]:
+    """(trace key, {episode index: (T+1, d)}) from a traces.npz written by write_outputs."""
+    with np.load(path) as z:
+        return str(z["key"]), {int(k[3:]): z[k] for k in z.files if k.startswith("ep_")}
+
+
+def checkpoint_evaluator(cfg: EvalConfig, env_args: dict | None = None) -> Callable[[str], dict[str, float]]:
+    """evaluate(checkpoint path) -> metrics, for the training-time EvalCallback (train(evaluate=...)):
+    scores each periodic checkpoint on `cfg.episodes` episodes and writes `<ckpt stem>.eval/metrics.json`
+    (and traces) beside it, which make_report reads for learning curves."""
+
+    def run(path: str) -> dict[str, float]:
+        ev = evaluate(path, replace(cfg, out=None, video=0), env_args)
+        p = Path(path)
+        write_outputs(ev, p.parent / f"{p.stem}.eval", {"checkpoint": str(p)})
+        return {k: float(v) for k, v in ev.metrics.items()}
+
+    return run
