@@ -3,13 +3,15 @@
 from __future__ import annotations
 
 import numpy as np
+import torch
 
 ALPHAS = (1e-4, 1e-3, 1e-2, 1e-1, 1.0, 10.0)
 
 
 def ridge_fit(x: np.ndarray, y: np.ndarray, alpha: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Ridge with an intercept on standardised inputs -> (mean, scale, weights incl. bias row)."""
-    mean, scale = x.mean(0), x.std(0) + 1e-8
+    mean, scale = x.mean(0), x.std(0)
+    scale[scale < 1e-6] = 1.0  # constant inputs stay constant rather than blowing up
     z = np.hstack([(x - mean) / scale, np.ones((len(x), 1))])
     reg = alpha * len(x) * np.eye(z.shape[1])
     reg[-1, -1] = 0  # the intercept is not shrunk
@@ -42,18 +44,22 @@ def fit_probe(x_train: np.ndarray, y_train: np.ndarray, groups: np.ndarray) -> t
 
 
 class PixelPCA:
-    """PCA of raw pixels, fitted on a sample of training frames (the baseline of the probe)."""
+    """PCA of raw pixels, fitted on a sample of training frames (the probe's baseline).
+
+    Randomised (torch.pca_lowrank): an exact SVD of 4000 x 49152 pixels takes minutes here.
+    """
 
     def __init__(self, frames: np.ndarray, components: int = 32, samples: int = 4000, seed: int = 0):
         idx = np.sort(np.random.default_rng(seed).choice(len(frames), min(samples, len(frames)), replace=False))
-        x = frames[idx].reshape(len(idx), -1).astype(np.float32) / 255
+        x = torch.from_numpy(frames[idx].reshape(len(idx), -1)).float() / 255
+        torch.manual_seed(seed)
         self.mean = x.mean(0)
-        _, _, vt = np.linalg.svd(x - self.mean, full_matrices=False)
-        self.components = vt[:components]
+        _, _, v = torch.pca_lowrank(x - self.mean, q=min(components, len(x)), center=False, niter=4)
+        self.components = v  # (pixels, components)
 
     def __call__(self, frames: np.ndarray, chunk: int = 2048) -> np.ndarray:
-        out = [(frames[i:i + chunk].reshape(-1, self.mean.size).astype(np.float32) / 255 - self.mean) @ self.components.T
-               for i in range(0, len(frames), chunk)]
+        out = [((torch.from_numpy(frames[i:i + chunk].reshape(-1, self.mean.numel())).float() / 255 - self.mean)
+                @ self.components).numpy() for i in range(0, len(frames), chunk)]
         return np.concatenate(out)
 
 

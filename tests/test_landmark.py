@@ -190,3 +190,15 @@ def test_lattice_warp_matches_the_per_pixel_spline():
     warp = random_tps(4, torch.device("cpu"), generator=gen)
     exact, fast = warp_images(images, warp, lattice=None), warp_images(images, warp, lattice=32)
     assert (exact - fast).abs().mean() < 2e-3 and not torch.allclose(exact, images, atol=1e-2)
+
+
+def test_probe_scores_landmarks_beside_both_baselines(trained, rendered_lift_file, tmp_path, capsys):
+    import probe_landmarks
+
+    out = tmp_path / "probe.md"
+    assert probe_landmarks.main(["--ckpt", str(trained / "landmarks.ckpt"), "--dataset", str(rendered_lift_file),
+                                 "--out", str(out), "--quiet"]) == 0
+    table = out.read_text()
+    assert table in capsys.readouterr().out + "\n"
+    for word in ("landmarks R²", "untrained R²", "pca32 R²", "| eef |", "| object |", "| gripper |", "jitter"):
+        assert word in table
