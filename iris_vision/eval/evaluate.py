@@ -20,8 +20,8 @@ An error is never a success and never silently dropped (metrics count `errors`).
 from __future__ import annotations
 
 import multiprocessing as mp
+import multiprocessing.connection
 import os
-import queue
 import time
 import traceback
 from dataclasses import dataclass, field, replace
@@ -269,8 +269,7 @@ def _error_results(items: list[tuple[int, int]], why: str) -> list[EpisodeResult
     return [EpisodeResult(index, seed, False, 0, 0.0, error=why) for index, seed in items]
 
 
-def _worker_main(wid: int, source: PolicySource, env_args: dict, cfg: EvalConfig, horizon: int, backend: str,
-                 inbox, outbox) -> None:
+def _worker_main(source: PolicySource, env_args: dict, cfg: EvalConfig, horizon: int, backend: str, conn) -> None:
     # One thread each: the parallelism is the worker processes (oversubscribed cores run ~3x slower).
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     cores = (os.cpu_count() or 1) // max(cfg.workers, 1)
@@ -285,53 +284,60 @@ def _worker_main(wid: int, source: PolicySource, env_args: dict, cfg: EvalConfig
         runner = _Runner(source, env_args, cfg, horizon)
         runner.ensure_envs(1)
     except Exception:
-        outbox.put(("fatal", wid, traceback.format_exc()))
+        conn.send(("fatal", traceback.format_exc()))
         return
-    outbox.put(("ready", wid))
-    while (task := inbox.get()) is not None:
+    conn.send(("ready",))
+    while (task := conn.recv()) is not None:
         gid, items = task
         try:
-            results, traces, sheet = runner.run(items, lambda k: outbox.put(("steps", wid, k)))
+            results, traces, sheet = runner.run(items, lambda k: conn.send(("steps", k)))
         except Exception as e:
-            outbox.put(("done", wid, gid, _error_results(items, f"{type(e).__name__}: {e}"), {}, {}, traceback.format_exc()))
+            conn.send(("done", gid, _error_results(items, f"{type(e).__name__}: {e}"), {}, {}, traceback.format_exc()))
             runner.close_envs()  # an env that raised may be in any state: start the next group on fresh ones
             continue
-        outbox.put(("done", wid, gid, results, traces, sheet, None))
+        conn.send(("done", gid, results, traces, sheet, None))
     runner.close_envs()
 
 
 class _Pool:
-    """Spawned workers, each with its own inbox, so the parent knows which group each one holds."""
+    """Spawned workers, each with its own pipe: the parent knows which group each one holds, and a
+    worker killed mid-write can only break its own pipe (a shared queue's lock would die with it)."""
 
     def __init__(self, n: int, args: tuple):
         self.ctx = mp.get_context("spawn")  # a forked child would inherit the parent's GL state
-        self.outbox = self.ctx.Queue()
         self.args = args
-        self.procs: dict[int, Any] = {}
-        self.inboxes: dict[int, Any] = {}
-        self.next_id = 0
+        self.procs: dict[Any, Any] = {}  # parent end of the pipe -> process
         for _ in range(n):
             self.spawn()
 
-    def spawn(self) -> int:
-        wid, self.next_id = self.next_id, self.next_id + 1
-        self.inboxes[wid] = self.ctx.Queue()
-        self.procs[wid] = self.ctx.Process(target=_worker_main, args=(wid, *self.args, self.inboxes[wid], self.outbox), daemon=True)
-        self.procs[wid].start()
-        return wid
+    def spawn(self):
+        parent, child = self.ctx.Pipe()
+        proc = self.ctx.Process(target=_worker_main, args=(*self.args, child), daemon=True)
+        proc.start()
+        child.close()
+        self.procs[parent] = proc
+        return parent
 
-    def retire(self, wid: int) -> None:
-        self.procs.pop(wid).join(timeout=1)
-        self.inboxes.pop(wid)
+    def wait(self, timeout: float) -> list:
+        """Pipes with a message or at EOF (their worker exited)."""
+        return mp.connection.wait(list(self.procs), timeout)
+
+    def retire(self, conn) -> int | None:
+        proc = self.procs.pop(conn)
+        conn.close()
+        proc.join(timeout=5)
+        return proc.exitcode
 
     def close(self) -> None:
-        for wid, p in list(self.procs.items()):
-            if p.is_alive():
-                self.inboxes[wid].put(None)
-        for p in self.procs.values():
-            p.join(timeout=10)
-            if p.is_alive():
-                p.terminate()
+        for conn, proc in self.procs.items():
+            try:
+                conn.send(None)
+            except OSError:
+                pass
+        for proc in self.procs.values():
+            proc.join(timeout=10)
+            if proc.is_alive():
+                proc.terminate()
 
 
 def evaluate(source: PolicySource, cfg: EvalConfig = EvalConfig(), env_args: dict | None = None) -> Evaluation:
@@ -392,59 +398,43 @@ def evaluate(source: PolicySource, cfg: EvalConfig = EvalConfig(), env_args: dic
 def _run_pool(source, env_args, cfg: EvalConfig, horizon: int, backend: str, groups: list, finish, tick) -> None:
     pool = _Pool(min(cfg.workers, len(groups)), (source, env_args, cfg, horizon, backend))
     todo = list(range(len(groups)))
-    busy: dict[int, int | None] = {wid: None for wid in pool.procs}  # worker -> group it holds
-    finished: set[int] = set()
+    holds: dict[Any, int | None] = {conn: None for conn in pool.procs}  # worker pipe -> group it runs
     idle_deaths = 0
 
-    def assign(wid: int) -> None:
-        if todo:
-            gid = todo.pop(0)
-            busy[wid] = gid
-            pool.inboxes[wid].put((gid, groups[gid]))
-        else:
-            busy[wid] = None
-
-    def handle(msg) -> None:
-        kind, wid = msg[0], msg[1]
-        if kind == "fatal":
-            raise EvaluationError(f"evaluation worker could not start:\n{msg[2]}")
-        if kind == "steps":
-            tick(msg[2])
-        elif kind == "ready":
-            assign(wid)
-        elif kind == "done":
-            gid, results, traces, sheet, tb = msg[2:]
-            if tb:
-                print(f"\nepisodes {[r.index for r in results]} raised:\n{tb}", flush=True)
-            finished.add(gid)
-            finish(gid, results, traces, sheet)
-            assign(wid)
+    def assign(conn) -> None:
+        holds[conn] = todo.pop(0) if todo else None
+        if holds[conn] is not None:
+            conn.send((holds[conn], groups[holds[conn]]))
 
     try:
-        while len(finished) < len(groups):
-            try:
-                handle(pool.outbox.get(timeout=0.5))
-                continue
-            except queue.Empty:
-                pass
-            for wid in [w for w, p in pool.procs.items() if not p.is_alive()]:
-                while True:  # whatever the dead worker sent before it died counts
-                    try:
-                        handle(pool.outbox.get_nowait())
-                    except queue.Empty:
-                        break
-                gid = busy.pop(wid, None)
-                code = pool.procs[wid].exitcode
-                pool.retire(wid)
-                if gid is None:
-                    idle_deaths += 1
-                    if idle_deaths > 2:
-                        raise EvaluationError(f"evaluation workers keep dying before running an episode (last exit code {code})")
-                elif gid not in finished:
-                    finished.add(gid)
-                    finish(gid, _error_results(groups[gid], f"worker process died (exit code {code}) during this episode's group"), {}, {})
-                if todo:  # a replacement takes the dead worker's place
-                    busy[pool.spawn()] = None
+        while todo or any(g is not None for g in holds.values()):
+            for conn in pool.wait(timeout=1.0):
+                try:
+                    msg = conn.recv()
+                except (EOFError, OSError):  # the worker is gone: its group ends in an error
+                    gid = holds.pop(conn)
+                    code = pool.retire(conn)
+                    if gid is None:
+                        idle_deaths += 1
+                        if idle_deaths > 2:
+                            raise EvaluationError(f"evaluation workers keep dying before running an episode (exit code {code})")
+                    else:
+                        finish(gid, _error_results(groups[gid], f"worker process died (exit code {code}) during this episode's group"), {}, {})
+                    if todo:  # a replacement takes its place
+                        holds[pool.spawn()] = None
+                    continue
+                if msg[0] == "fatal":
+                    raise EvaluationError(f"evaluation worker could not start:\n{msg[1]}")
+                if msg[0] == "steps":
+                    tick(msg[1])
+                elif msg[0] == "ready":
+                    assign(conn)
+                elif msg[0] == "done":
+                    gid, results, traces, sheet, tb = msg[1:]
+                    if tb:
+                        print(f"\nepisodes {[r.index for r in results]} raised:\n{tb}", flush=True)
+                    finish(gid, results, traces, sheet)
+                    assign(conn)
     finally:
         pool.close()
 
