@@ -87,3 +87,81 @@ def test_a_killed_worker_is_an_error_not_a_success(tmp_path):
     assert len(errors) == 1 and "died (exit code -9)" in errors[0].error and not errors[0].success
     assert all(e.success for e in ev.episodes if e.error is None)  # a replacement worker ran the rest
     assert ev.metrics["errors"] == 1 and ev.metrics["success_rate"] == 75.0
+
+
+# --- live image rollouts: a tiny landmark encoder and a tiny IRIS policy, trained here ----------
+@pytest.fixture(scope="module")
+def image_iris(rendered_lift_file, tmp_path_factory):
+    """(policy checkpoint, landmark checkpoint): IRIS on landmarks of live-rendered 128x128 frames."""
+    import pretrain_landmarks
+    from iris_helpers import tiny_config
+    from iris_vision.training.run import train
+
+    d = tmp_path_factory.mktemp("image_iris")
+    assert pretrain_landmarks.main(["--dataset", str(rendered_lift_file), "--out", str(d / "lm"), "--max-steps", "4", "--quiet",
+                                    "--set", "data.batch_size=4", "data.valid_frames=8", "model.width=16", "trainer.val_every_steps=4",
+                                    "trainer.checkpoint_every_steps=4", "trainer.accelerator=cpu"]) == 0
+    train(tiny_config("iris", max_steps=3), rendered_lift_file, d / "iris", obs_mode="image", landmark_ckpt=str(d / "lm" / "landmarks.ckpt"),
+          progress=False)
+    return d / "iris" / "policy.ckpt", d / "lm" / "landmarks.ckpt"
+
+
+def test_image_rollout_renders_encodes_and_records(image_iris, rendered_lift_file, tmp_path):
+    import imageio.v2 as imageio
+    import torch
+
+    from iris_vision.algos import load_policy
+    from iris_vision.envs.robosuite_env import RobosuiteEnv
+    from iris_vision.eval.evaluate import current_goal
+    from iris_vision.render.renderer import RenderSpec
+    from landmark.encoder import LandmarkEncoder
+
+    ckpt, lm = image_iris
+    cfg = EvalConfig(episodes=2, num_envs=2, workers=0, horizon=6, video=1, out=str(tmp_path), progress=False)
+    ev = evaluate(str(ckpt), cfg)
+    assert [e.length for e in ev.episodes] == [6, 6] and ev.metrics["errors"] == 0
+    with imageio.get_reader(tmp_path / "videos" / "episode_000.mp4") as r:
+        frames = [f for f in r]
+    assert len(frames) == 7 and frames[0].shape == (256, 256, 3)  # 6 steps + the final state, upscaled x2
+    assert not (tmp_path / "videos" / "episode_001.mp4").exists()
+    write_outputs(ev, tmp_path)
+    assert (tmp_path / "contact_sheet.png").exists()
+
+    # The same episode by hand: render -> the checkpoint's encoder -> the policy, step by step.
+    policy, encoder = load_policy(ckpt), LandmarkEncoder.load(lm)
+    env = RobosuiteEnv(policy.env_args, render=RenderSpec(camera=encoder.camera, size=encoder.image_size))
+    raw = [env.reset(seed=1000)]
+    torch.manual_seed(1000)
+    policy.reset()
+    for _ in range(6):
+        obs = {"landmarks": np.repeat(encoder(env.render()[None]).numpy(), 2, 0)}  # the evaluator's batch of two
+        raw.append(env.step(policy.select_action(obs)[0])[0])
+        assert current_goal(policy).shape == (2, 32)  # IRIS holds a goal in landmark space
+    env.close()
+    by_hand = np.stack([o["robot0_eef_pos"] for o in raw]).astype(np.float32)
+    assert ev.trace_key == "robot0_eef_pos" and np.allclose(ev.traces[0], by_hand, atol=1e-5)
+
+
+def test_same_seed_same_results_in_process_or_in_a_worker(image_iris):
+    ckpt, _ = image_iris
+    runs = [evaluate(str(ckpt), EvalConfig(episodes=3, num_envs=2, workers=w, horizon=5, seed=s, progress=False))
+            for w, s in ((0, 7), (1, 7), (0, 8))]  # in this process, in a spawned worker
+    assert [(e.seed, e.success, e.length) for e in runs[0].episodes] == [(e.seed, e.success, e.length) for e in runs[1].episodes]
+    for i in range(3):
+        assert np.array_equal(runs[0].traces[i], runs[1].traces[i])  # the very same states, step by step
+    assert not np.allclose(runs[0].traces[0], runs[2].traces[0])  # another seed, another instance
+    assert {k: runs[0].metrics[k] for k in ("success_rate", "task_return", "env_steps")} == \
+        {k: runs[1].metrics[k] for k in ("success_rate", "task_return", "env_steps")}
+
+
+def test_evaluate_script_writes_metrics(image_iris, tmp_path, capsys):
+    ckpt, _ = image_iris
+    out = tmp_path / "eval"
+    assert evaluate_script.main(["--ckpt", str(ckpt), "--episodes", "2", "--horizon", "3", "--workers", "0",
+                                 "--out", str(out), "--quiet"]) == 0
+    m = json.loads((out / "metrics.json").read_text())
+    assert {"success_rate", "mean_success_length", "task_return", "episodes", "per_episode", "env_steps_per_s"} <= set(m)
+    assert m["episodes"] == 2 and len(m["per_episode"]) == 2 and m["mean_success_length"] is None  # NaN -> null
+    assert "success 0.0%" in capsys.readouterr().out and (out / "eval_config.yaml").exists()
+    assert evaluate_script.main(["--ckpt", str(tmp_path / "missing.ckpt"), "--out", str(out)]) == 2
+    assert evaluate_script.main(["--ckpt", str(ckpt), "--set", "episode=3", "--out", str(out)]) == 2
