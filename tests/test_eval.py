@@ -165,3 +165,78 @@ def test_evaluate_script_writes_metrics(image_iris, tmp_path, capsys):
     assert "success 0.0%" in capsys.readouterr().out and (out / "eval_config.yaml").exists()
     assert evaluate_script.main(["--ckpt", str(tmp_path / "missing.ckpt"), "--out", str(out)]) == 2
     assert evaluate_script.main(["--ckpt", str(ckpt), "--set", "episode=3", "--out", str(out)]) == 2
+
+
+# --- experiments and reports ---------------------------------------------------------------------
+def test_experiment_trains_keeps_the_best_and_reports(tmp_path):
+    import make_report
+    import run_experiment
+    import yaml
+    from iris_helpers import write_lines
+
+    data = write_lines(tmp_path / "lines.hdf5", lengths=(30, 25, 3))
+    cfg = {"name": "tiny", "dataset": str(data), "algos": ["bc"], "seeds": [0, 1], "subsets": ["train"],
+           "train_overrides": ["train.max_steps=10", "train.ckpt_every=5", "train.batch_size=16", "train.log_every=5",
+                               "train.precision=32-true", "algo.actor.hidden=[16]"],
+           "eval_every": 5, "train_eval": {"episodes": 2, "horizon": 30, "workers": 0},
+           "final_eval": {"episodes": 3, "horizon": 30, "workers": 0}}
+    (tmp_path / "exp.yaml").write_text(yaml.safe_dump(cfg))
+    out = tmp_path / "run"
+    argv = ["--config", str(tmp_path / "exp.yaml"), "--out", str(out), "--quiet"]
+    assert run_experiment.main(argv) == 0
+    for seed in (0, 1):
+        run = out / "train" / "bc" / f"seed_{seed}"
+        assert (run / "eval" / "best.ckpt").exists() and (run / "eval" / "step_5.eval" / "metrics.json").exists()
+        final = json.loads((run / "final" / "metrics.json").read_text())
+        assert final["checkpoint"].endswith("eval/best.ckpt") and final["episodes"] == 3
+    mtime = (out / "train" / "bc" / "seed_0" / "final" / "metrics.json").stat().st_mtime
+    assert run_experiment.main(argv) == 0  # rerun: everything finished is skipped
+    assert (out / "train" / "bc" / "seed_0" / "final" / "metrics.json").stat().st_mtime == mtime
+    assert run_experiment.main(argv + ["--set", "seeds=[5]"]) == 2  # another experiment in the same directory
+    assert make_report.main([str(out)]) == 0
+    report = (out / "report.md").read_text()
+    assert "| bc |" in report and "| 2 |" in report and "dataset (3 demos)" in report and (out / "learning_curves.png").exists()
+
+
+def _fake_run(root, subset, algo, seed, successes, lengths, curve=()):
+    """A finished run directory with hand-made episodes (and training-time scores at `curve` steps)."""
+    from iris_vision.eval.evaluate import Evaluation
+
+    eps = [EpisodeResult(i, 1000 + i, bool(ok), n) for i, (ok, n) in enumerate(zip(successes, lengths))]
+    traces = {i: np.stack([np.linspace(0, 4, 50), 2 + 0.3 * np.sin(np.linspace(0, 3, 50) + i)], 1) for i in range(len(eps))}
+    run = root / subset / algo / f"seed_{seed}"
+    write_outputs(Evaluation(summarize(eps), eps, traces, {}, "agent_pos"), run / "final")
+    for step, sr in curve:
+        (run / "eval" / f"step_{step}.eval").mkdir(parents=True)
+        (run / "eval" / f"step_{step}.eval" / "metrics.json").write_text(json.dumps({"success_rate": sr}))
+
+
+def test_report_on_a_synthetic_run_directory(tmp_path):
+    import make_report
+    import yaml
+    from iris_helpers import write_lines
+
+    data = write_lines(tmp_path / "lines.hdf5", lengths=(30, 25, 3))
+    (tmp_path / "run").mkdir()
+    (tmp_path / "run" / "experiment.yaml").write_text(yaml.safe_dump(
+        {"name": "synthetic", "dataset": str(data), "algos": ["iris", "bc"], "seeds": [0, 1], "subsets": ["train", "best_10"],
+         "eval_every": 10, "train_eval": {"episodes": 2}, "final_eval": {"episodes": 4}}))
+    root = tmp_path / "run"
+    _fake_run(root, "train", "iris", 0, [1, 1, 1, 0], [100, 200, 300, 9], curve=[(10, 25.0), (20, 75.0)])
+    _fake_run(root, "train", "iris", 1, [1, 1, 0, 0], [100, 300, 9, 9], curve=[(10, 50.0), (20, 50.0)])
+    _fake_run(root, "train", "bc", 0, [0, 0, 0, 0], [9, 9, 9, 9])
+    _fake_run(root, "best_10", "iris", 0, [1, 0, 0, 0], [50, 9, 9, 9])
+    (root / "train" / "bc" / "seed_1").mkdir(parents=True)  # started, not finished
+    assert make_report.main([str(root)]) == 0
+    report = (root / "report.md").read_text()
+    # iris: 75 % and 50 % -> 62.5 +- 12.5; lengths 200 and 200; bc never succeeds (no length).
+    assert "| iris | 62.5 ± 12.5 | 200 ± 0 |" in report and "| bc | 0.0 | – | 0.0 | 1 |" in report
+    r0 = (0.999**100 + 0.999**200 + 0.999**300) / 0.001 / 4
+    r1 = (0.999**100 + 0.999**300) / 0.001 / 4
+    assert f"{(r0 + r1) / 2:.1f} ± {abs(r0 - r1) / 2:.1f}" in report
+    assert "| dataset (3 demos) | 100 | 19 ± 12 |" in report  # lengths 30, 25, 3
+    assert "best 10 %" in report and "| iris | 62.5 ± 12.5 | 25.0 |" in report
+    assert "Unfinished runs (not in the tables): train/bc/seed_1" in report
+    for png in ("learning_curves.png", "graph_reach_paths.png"):
+        assert (root / png).stat().st_size > 10_000
+    assert make_report.main([str(tmp_path / "nothing")]) == 2

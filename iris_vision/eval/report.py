@@ -1,0 +1,216 @@
+"""An experiment's report: Table I (mean +- std over seeds), the dataset-size study, learning curves
+and, for Graph Reach, rollout paths over the demonstrations (the paper's Fig. 4).
+
+Reads the run directory `scripts/run_experiment.py` writes:
+
+    RUN/experiment.yaml                                 the experiment config, as run
+    RUN/<subset>/<algo>/seed_<s>/final/metrics.json     the best checkpoint on the full evaluation
+    RUN/<subset>/<algo>/seed_<s>/final/traces.npz       positions per step of those episodes
+    RUN/<subset>/<algo>/seed_<s>/eval/step_<k>.eval/metrics.json   training-time evaluations
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import h5py
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import yaml  # noqa: E402
+
+from iris_vision.eval.metrics import GAMMA  # noqa: E402
+
+SUBSET_NAMES = {"best_10": "best 10 %", "best_50": "best 50 %", "train": "all (train split)", "all": "all"}
+
+
+def subset_dir(filter_key: str | None) -> str:
+    return "all" if filter_key in (None, "none") else str(filter_key)
+
+
+@dataclass
+class Run:
+    subset: str
+    algo: str
+    seed: int
+    path: Path
+    final: dict | None = None  # final/metrics.json
+    curve: list[tuple[int, float]] = field(default_factory=list)  # (step, success %) of training-time evaluations
+
+
+def find_runs(run_dir: str | os.PathLike) -> list[Run]:
+    runs = []
+    for seed_dir in sorted(Path(run_dir).glob("*/*/seed_*")):
+        subset, algo = seed_dir.parent.parent.name, seed_dir.parent.name
+        run = Run(subset, algo, int(seed_dir.name.split("_", 1)[1]), seed_dir)
+        final = seed_dir / "final" / "metrics.json"
+        if final.exists():
+            run.final = json.loads(final.read_text())
+        for m in seed_dir.glob("eval/step_*.eval/metrics.json"):
+            step = int(re.match(r"step_(\d+)", m.parent.name).group(1))
+            run.curve.append((step, float(json.loads(m.read_text())["success_rate"])))
+        run.curve.sort()
+        runs.append(run)
+    return runs
+
+
+def _mean_std(values: list[float | None], fmt: str = "{:.1f}") -> str:
+    v = np.array([x for x in values if x is not None and not np.isnan(x)], float)
+    if len(v) == 0:
+        return "–"
+    return f"{fmt.format(v.mean())} ± {fmt.format(v.std())}" if len(v) > 1 else fmt.format(v[0])
+
+
+def _ordered(runs: list[Run], key: str, order: list[str]) -> list[str]:
+    seen = list(dict.fromkeys(getattr(r, key) for r in runs))
+    return [x for x in order if x in seen] + [x for x in seen if x not in order]
+
+
+def dataset_row(dataset: str | os.PathLike, filter_key: str | None) -> str:
+    """The demonstrations as a Table I row: 100 % success, their mean length and task return."""
+    from iris_vision.data.robomimic_hdf5 import demo_names, read_masks
+
+    with h5py.File(dataset, "r") as f:
+        names = read_masks(f)[filter_key] if filter_key not in (None, "all") else demo_names(f)
+        lengths = np.array([int(f["data"][n].attrs["num_samples"]) for n in names])
+    returns = GAMMA**lengths / (1 - GAMMA)
+    return f"| dataset ({len(lengths)} demos) | 100 | {lengths.mean():.0f} ± {lengths.std():.0f} | {returns.mean():.1f} ± {returns.std():.1f} | – |"
+
+
+def table_one(runs: list[Run], subset: str, algos: list[str]) -> list[str]:
+    lines = ["| model | success % | length (successful) | task return | seeds |", "|---|---|---|---|---|"]
+    for algo in algos:
+        done = [r.final for r in runs if r.subset == subset and r.algo == algo and r.final]
+        if not done:
+            continue
+        errors = sum(m.get("errors", 0) for m in done)
+        lines.append(f"| {algo} | {_mean_std([m['success_rate'] for m in done])} | "
+                     f"{_mean_std([m['mean_success_length'] for m in done], '{:.0f}')} | "
+                     f"{_mean_std([m['task_return'] for m in done])} | {len(done)}" + (f" ({errors} episode errors)" if errors else "") + " |")
+    return lines
+
+
+def subset_table(runs: list[Run], subsets: list[str], algos: list[str]) -> list[str]:
+    lines = ["| model | " + " | ".join(SUBSET_NAMES.get(s, s) for s in subsets) + " |", "|---" * (len(subsets) + 1) + "|"]
+    for algo in algos:
+        cells = [_mean_std([r.final["success_rate"] for r in runs if r.subset == s and r.algo == algo and r.final]) for s in subsets]
+        lines.append(f"| {algo} | " + " | ".join(cells) + " |")
+    return lines
+
+
+def learning_curves(runs: list[Run], subset: str, algos: list[str], out: Path) -> bool:
+    fig, ax = plt.subplots(figsize=(6, 3.6), dpi=120)
+    drawn = False
+    for i, algo in enumerate(algos):
+        curves = [r.curve for r in runs if r.subset == subset and r.algo == algo and r.curve]
+        if not curves:
+            continue
+        colour = plt.cm.tab10(i % 10)
+        for c in curves:
+            ax.plot(*zip(*c), color=colour, lw=0.6, alpha=0.35)
+        steps = sorted(set(s for c in curves for s, _ in c))
+        mean = [np.mean([v for c in curves for s, v in c if s == step]) for step in steps]
+        ax.plot(steps, mean, color=colour, lw=1.8, marker="o", ms=3, label=f"{algo} ({len(curves)} seeds)")
+        drawn = True
+    if drawn:
+        ax.set_xlabel("gradient steps")
+        ax.set_ylabel("success % (training-time evaluation)")
+        ax.set_ylim(-3, 103)
+        ax.legend(fontsize=7)
+        ax.set_title(f"learning curves ({SUBSET_NAMES.get(subset, subset)})")
+        fig.tight_layout()
+        fig.savefig(out)
+    plt.close(fig)
+    return drawn
+
+
+def graph_reach_paths(runs: list[Run], dataset: str | os.PathLike, subset: str, algos: list[str], out: Path,
+                      max_paths: int = 20) -> bool:
+    """One panel per model: its rollout paths (first seed) over the demonstrations, like the paper's Fig. 4."""
+    from iris_vision.data.robomimic_hdf5 import demo_names
+    from iris_vision.envs.graph_reach import GOAL, START, grid_points
+    from iris_vision.eval.evaluate import read_traces
+
+    panels = []
+    for algo in algos:
+        run = next((r for r in sorted(runs, key=lambda r: r.seed) if r.subset == subset and r.algo == algo
+                    and (r.path / "final" / "traces.npz").exists()), None)
+        if run is not None:
+            panels.append((algo, run, read_traces(run.path / "final" / "traces.npz")[1]))
+    if not panels:
+        return False
+    with h5py.File(dataset, "r") as f:
+        demos = [f["data"][n]["obs"]["agent_pos"][()] for n in demo_names(f)[:250]]
+    fig, axes = plt.subplots(1, len(panels), figsize=(3.2 * len(panels), 3.4), dpi=120, squeeze=False)
+    for ax, (algo, run, traces) in zip(axes[0], panels):
+        for d in demos:
+            ax.plot(d[:, 0], d[:, 1], lw=0.4, alpha=0.25, color="#9aaabb")
+        for t in list(traces.values())[:max_paths]:
+            ax.plot(t[:, 0], t[:, 1], lw=0.9, alpha=0.8, color="#cc3311")
+        pts = grid_points()
+        ax.scatter(pts[:, 0], pts[:, 1], s=12, color="black", zorder=3)
+        ax.scatter(*START, s=60, marker="s", color="#ee7733", zorder=4)
+        ax.scatter(*GOAL, s=90, marker="*", color="#228833", zorder=4)
+        sr, length = run.final["success_rate"], run.final["mean_success_length"]
+        ax.set_title(f"{algo}: {sr:.0f} %, {length or float('nan'):.0f} steps", fontsize=8)
+        ax.set_xlim(-0.3, 4.3)
+        ax.set_ylim(-0.3, 4.3)
+        ax.set_aspect("equal")
+        ax.set_xticks([])
+        ax.set_yticks([])
+    fig.suptitle("Graph Reach: rollouts (red) over the demonstrations (grey)", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(out)
+    plt.close(fig)
+    return True
+
+
+def make_report(run_dir: str | os.PathLike) -> Path:
+    """Write RUN/report.md (and the PNGs it links); returns the markdown path."""
+    from iris_vision.data.files import atomic_output
+    from iris_vision.envs.graph_reach import ENV_NAME
+
+    run_dir = Path(run_dir)
+    cfg_path = run_dir / "experiment.yaml"
+    if not cfg_path.exists():
+        raise FileNotFoundError(f"{cfg_path}: not an experiment directory (made by scripts/run_experiment.py)")
+    cfg = yaml.safe_load(cfg_path.read_text())
+    runs = find_runs(run_dir)
+    if not any(r.final for r in runs):
+        raise FileNotFoundError(f"{run_dir}: no finished runs (no */*/seed_*/final/metrics.json yet)")
+    algos = _ordered(runs, "algo", list(cfg.get("algos", [])))
+    subsets = _ordered(runs, "subset", [subset_dir(s) for s in cfg.get("subsets", [])])
+    main = next((s for s in ("train", "all") if s in subsets), subsets[0])
+    dataset = cfg.get("dataset")
+    ev = cfg.get("final_eval", {})
+    lines = [f"# {cfg.get('name', run_dir.name)}", "",
+             f"Dataset `{dataset}` ({cfg.get('obs', 'low_dim')} observations). Each run reports its best "
+             f"checkpoint (training-time evaluation every {cfg.get('eval_every')} steps on {cfg.get('train_eval', {}).get('episodes')} "
+             f"episodes), re-evaluated on {ev.get('episodes')} fixed instances (seeds {ev.get('seed', 1000)}+i); "
+             "mean ± std over seeds. Task return: mean of 0.999^T / (1 − 0.999) for a success at step T, 0 for a failure.", "",
+             f"## Table I ({SUBSET_NAMES.get(main, main)})", "", *table_one(runs, main, algos)]
+    if dataset and Path(dataset).exists():
+        with h5py.File(dataset, "r") as f:
+            is_gr = json.loads(f["data"].attrs["env_args"])["env_name"] == ENV_NAME
+        lines.append(dataset_row(dataset, None if main == "all" else main))
+    else:
+        is_gr = False
+    if len(subsets) > 1:
+        lines += ["", "## Dataset size (success %)", "", *subset_table(runs, subsets, algos)]
+    if learning_curves(runs, main, algos, run_dir / "learning_curves.png"):
+        lines += ["", "## Learning curves", "", "![learning curves](learning_curves.png)"]
+    if is_gr and graph_reach_paths(runs, dataset, main, algos, run_dir / "graph_reach_paths.png"):
+        lines += ["", "## Rollout paths", "", "![Graph Reach rollouts](graph_reach_paths.png)"]
+    missing = [f"{r.subset}/{r.algo}/seed_{r.seed}" for r in runs if not r.final]
+    if missing:
+        lines += ["", f"Unfinished runs (not in the tables): {', '.join(missing)}"]
+    out = run_dir / "report.md"
+    with atomic_output(out) as tmp:
+        tmp.write_text("\n".join(lines) + "\n")
+    return out
