@@ -56,6 +56,7 @@ class EvalConfig:
     out: str | None = None  # where videos go (the caller writes metrics.json)
     fast_render: bool = True  # image policies: must match the training frames' render_spec
     max_error_mm: float = 2.0
+    precision: str = "32"  # "bf16": the policy acts under bf16 autocast (its MLP/LSTM matmuls; benchmarks/bench_eval.py)
     backend: str = "auto"  # OpenGL backend: auto, egl, osmesa
     progress: bool = True
 
@@ -163,7 +164,8 @@ class _Recording:
 
 def run_group(policy, observer: Observer, envs: list, items: list[tuple[int, int]], horizon: int,
               record: set[int] = frozenset(), on_steps: Callable[[int], None] | None = None,
-              video_dir: str | None = None, trace_key: str | None = None) -> tuple[list[EpisodeResult], dict, dict]:
+              video_dir: str | None = None, trace_key: str | None = None, precision: str = "32",
+              ) -> tuple[list[EpisodeResult], dict, dict]:
     """Run episodes `items` [(index, seed), ...] in lockstep, one per environment.
 
     Returns the episode results, traces {index: (T+1, d)} and contact-sheet rows {index: images}.
@@ -190,7 +192,8 @@ def run_group(policy, observer: Observer, envs: list, items: list[tuple[int, int
             if k not in batch:
                 batch[k] = np.zeros((n, *v.shape[1:]), v.dtype)
             batch[k][rows] = v
-        actions = policy.select_action(batch)
+        with torch.autocast("cpu", dtype=torch.bfloat16, enabled=precision == "bf16"):
+            actions = policy.select_action(batch)
         goal = current_goal(policy)
         for j, i in enumerate(rows):
             if i in recs and t % recs[i].stride == 0:
@@ -262,7 +265,7 @@ class _Runner:
         self.ensure_envs(len(items))
         video_dir = str(Path(self.cfg.out) / "videos") if self.cfg.out else None
         return run_group(self.policy, self.observer, self.envs[:len(items)], items, self.horizon, self.record, on_steps,
-                         video_dir, trace_key_for(self.env_args))
+                         video_dir, trace_key_for(self.env_args), self.cfg.precision)
 
 
 def _error_results(items: list[tuple[int, int]], why: str) -> list[EpisodeResult]:
@@ -352,6 +355,8 @@ def evaluate(source: PolicySource, cfg: EvalConfig = EvalConfig(), env_args: dic
     horizon = int(cfg.horizon or task_horizon(env_args))
     if cfg.episodes <= 0 or horizon <= 0:
         raise ValueError("episodes and horizon must be positive")
+    if cfg.precision not in ("32", "bf16"):
+        raise ValueError(f"precision must be '32' or 'bf16', got {cfg.precision!r}")
     if cfg.out:
         cfg = replace(cfg, out=str(Path(cfg.out).resolve()))
     seeds = [(i, cfg.seed + i) for i in range(cfg.episodes)]

@@ -27,7 +27,7 @@ import yaml  # noqa: E402
 
 from iris_vision.eval.metrics import GAMMA  # noqa: E402
 
-SUBSET_NAMES = {"best_10": "best 10 %", "best_50": "best 50 %", "train": "all (train split)", "all": "all"}
+SUBSET_NAMES = {"best_10": "best 10 %", "best_50": "best 50 %", "train": "train split", "all": "all"}
 
 
 def subset_dir(filter_key: str | None) -> str:
@@ -157,8 +157,8 @@ def graph_reach_paths(runs: list[Run], dataset: str | os.PathLike, subset: str, 
         ax.scatter(pts[:, 0], pts[:, 1], s=12, color="black", zorder=3)
         ax.scatter(*START, s=60, marker="s", color="#ee7733", zorder=4)
         ax.scatter(*GOAL, s=90, marker="*", color="#228833", zorder=4)
-        sr, length = run.final["success_rate"], run.final["mean_success_length"]
-        ax.set_title(f"{algo}: {sr:.0f} %, {length or float('nan'):.0f} steps", fontsize=8)
+        length = run.final["mean_success_length"]
+        ax.set_title(f"{algo}: {run.final['success_rate']:.0f} %" + (f", {length:.0f} steps" if length else ""), fontsize=8)
         ax.set_xlim(-0.3, 4.3)
         ax.set_ylim(-0.3, 4.3)
         ax.set_aspect("equal")
@@ -193,7 +193,7 @@ def make_report(run_dir: str | os.PathLike) -> Path:
              f"Dataset `{dataset}` ({cfg.get('obs', 'low_dim')} observations). Each run reports its best "
              f"checkpoint (training-time evaluation every {cfg.get('eval_every')} steps on {cfg.get('train_eval', {}).get('episodes')} "
              f"episodes), re-evaluated on {ev.get('episodes')} fixed instances (seeds {ev.get('seed', 1000)}+i); "
-             "mean ± std over seeds. Task return: mean of 0.999^T / (1 − 0.999) for a success at step T, 0 for a failure.", "",
+             "mean ± std (population) over seeds. Task return: mean of 0.999^T / (1 − 0.999) for a success at step T, 0 for a failure.", "",
              f"## Table I ({SUBSET_NAMES.get(main, main)})", "", *table_one(runs, main, algos)]
     if dataset and Path(dataset).exists():
         with h5py.File(dataset, "r") as f:
