@@ -41,9 +41,11 @@ def probe_targets(path: str | os.PathLike, demos: list[str]) -> dict[str, np.nda
 
 @dataclass
 class ProbeResult:
-    """Per method: {target: (R², mean error in cm)}, its jitter ratio on held-out demos, and seconds taken."""
+    """Per method: {target: (R², mean error in cm)}, mean |error| per axis (cm), its jitter ratio on
+    held-out demos, and seconds taken."""
 
     scores: dict[str, dict[str, tuple[float, float]]] = field(default_factory=dict)
+    axes: dict[str, dict[str, list[float]]] = field(default_factory=dict)
     jitter: dict[str, float] = field(default_factory=dict)
     seconds: dict[str, float] = field(default_factory=dict)
 
@@ -68,11 +70,12 @@ def probe(encoder: LandmarkEncoder, path: str | os.PathLike, train_key: str = "t
         start = time.perf_counter()
         x_train, x_valid = codes_of(train), codes_of(valid)
         result.seconds[name] = time.perf_counter() - start
-        result.scores[name] = {}
+        result.scores[name], result.axes[name] = {}, {}
         for target in y_train:
             model = fit_probe(x_train, y_train[target], train.demo)
             pred = ridge_predict(model, x_valid)
             result.scores[name][target] = (r2(y_valid[target], pred), 100 * mean_error(y_valid[target], pred))
+            result.axes[name][target] = (100 * np.abs(y_valid[target] - pred).mean(0)).tolist()
         if name != "pca32":  # jitter of a coordinate, not of PCA coefficients
             result.jitter[name] = jitter_ratio(x_valid, valid.start)
     return result
@@ -86,6 +89,10 @@ def format_probe(result: ProbeResult) -> str:
     for target in result.scores[methods[0]]:
         cells = [f"{result.scores[m][target][0]:.3f} | {result.scores[m][target][1]:.2f}" for m in methods]
         lines.append(f"| {target} | " + " | ".join(cells) + " |")
+    lines.append("")
+    for m in methods:
+        lines.append(f"{m}: mean |error| per axis (x = depth for frontview, y, z), cm: "
+                     + "; ".join(f"{t} " + "/".join(f"{e:.2f}" for e in errs) for t, errs in result.axes[m].items()))
     lines.append("")
     lines.append("jitter (mean |2nd difference| / mean |1st difference| per landmark, held-out demos): "
                  + ", ".join(f"{m} {v:.2f}" for m, v in result.jitter.items()))
