@@ -130,3 +130,16 @@ def test_no_q_and_regression_goals_skip_the_value(lines, tmp_path):
     obs = torch.zeros(3, 2)
     torch.testing.assert_close(no_vae.propose_goals(obs), no_vae.propose_goals(obs))  # deterministic
     assert no_q.propose_goals(obs).shape == (3, 2)
+
+
+def test_residual_goals_are_scaled_displacements(lines, tmp_path):
+    cfg = tiny_config("iris", max_steps=1)
+    cfg["algo"]["goal"]["residual"] = True
+    model = train(cfg, lines, tmp_path / "run", progress=False)
+    from iris_vision.data.sequence import DataConfig, SequenceDataModule
+
+    dm = SequenceDataModule(DataConfig(path=str(lines), seq_length=4))
+    torch.testing.assert_close(model.goal_scale, dm.displacement_std(4) / model.obs_std)
+    s, g = torch.randn(5, 2), torch.randn(5, 2)
+    torch.testing.assert_close(model.from_code(model.to_code(g, s), s), g)
+    assert model.propose_goals(s).shape == (5, 2)

@@ -129,6 +129,14 @@ def test_image_rollout_renders_encodes_and_records(image_iris, rendered_lift_fil
 
     # The same episode by hand: render -> the checkpoint's encoder -> the policy, step by step.
     policy, encoder = load_policy(ckpt), LandmarkEncoder.load(lm)
+    import h5py
+
+    from iris_vision.eval.evaluate import Observer
+
+    with h5py.File(rendered_lift_file, "r") as f:
+        made = RenderSpec(**json.loads(f["data"].attrs["render_spec"]))
+    assert Observer(policy, EvalConfig()).render == made  # live frames as the training frames were made
+    assert Observer(policy, EvalConfig(fast_render=False)).render.fast is False
     env = RobosuiteEnv(policy.env_args, render=RenderSpec(camera=encoder.camera, size=encoder.image_size))
     raw = [env.reset(seed=1000)]
     torch.manual_seed(1000)

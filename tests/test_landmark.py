@@ -16,6 +16,7 @@ from landmark.warps import random_tps, warp_images, warp_points
 
 TINY = ["data.batch_size=4", "data.valid_frames=8", "model.width=16", "trainer.val_every_steps=4",
         "trainer.checkpoint_every_steps=4", "trainer.accelerator=cpu"]
+TINY_FLAGS = [flag for item in TINY for flag in ("--set", item)]
 
 
 def blob_image(points: torch.Tensor, size: int = 128, std: float = 0.03) -> torch.Tensor:
@@ -104,7 +105,7 @@ def trained(rendered_lift_file, tmp_path_factory):
 
     out = tmp_path_factory.mktemp("landmarks")
     assert pretrain_landmarks.main(["--dataset", str(rendered_lift_file), "--out", str(out), "--max-steps", "8",
-                                    "--quiet", "--set", *TINY]) == 0
+                                    "--quiet", *TINY_FLAGS]) == 0
     return out
 
 
@@ -123,7 +124,7 @@ def test_resume_continues_the_step_count(trained, rendered_lift_file):
     import pretrain_landmarks
 
     assert pretrain_landmarks.main(["--dataset", str(rendered_lift_file), "--out", str(trained), "--max-steps", "12",
-                                    "--quiet", "--set", *TINY]) == 0
+                                    "--quiet", *TINY_FLAGS]) == 0
     assert torch.load(trained / "landmarks.ckpt", weights_only=True)["global_step"] == 12
     assert (trained / "checkpoints" / "step_000012.ckpt").exists()
 

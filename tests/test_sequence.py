@@ -71,3 +71,29 @@ def test_filter_keys_and_clear_errors(lines):
         SequenceDataModule(DataConfig(path=str(lines), obs_keys=["cube_pos"]))
     with pytest.raises(DatasetError, match=r"obs/landmarks.*--landmark-ckpt"):
         SequenceDataModule(DataConfig(path=str(lines), obs_mode="image"))
+
+
+class _MeanColourEncoder:
+    """Stands in for landmark.encoder.LandmarkEncoder: uint8 (B, H, W, 3) -> (B, 32)."""
+
+    camera, image_size = "frontview", 8
+
+    def __call__(self, frames):
+        frames = torch.as_tensor(frames).float()
+        return frames.mean(dim=(1, 2, 3)).unsqueeze(1).repeat(1, 32)
+
+
+def test_landmarks_computed_from_frames(tmp_path):
+    import numpy as np
+
+    frames = lambda n: np.repeat(np.arange(n, dtype=np.uint8)[:, None, None, None], 8 * 8 * 3, 1).reshape(n, 8, 8, 3)
+    path = write_lines(tmp_path / "frames.hdf5", lengths=(12, 5), extra_obs={"frontview_image": frames})
+    ckpt = tmp_path / "enc.ckpt"
+    ckpt.write_bytes(b"weights")
+    dm = SequenceDataModule(DataConfig(path=str(path), obs_mode="image", seq_length=4, landmark_ckpt=str(ckpt)),
+                            encoder=_MeanColourEncoder())
+    assert dm.spec.keys == ["landmarks"] and dm.spec.dims == [32] and dm.spec.camera == "frontview"
+    assert dm.spec.image_size == 8 and dm.spec.landmark_sha256 is not None
+    w = dm.sampler.window(torch.tensor([0, 9]))  # demo 0 from step 0; demo 1 from step 0
+    assert w["obs"][0, :, 0].tolist() == [0, 1, 2, 3, 4]
+    assert w["obs"][1, :, 5].tolist() == [0, 1, 2, 3, 4]

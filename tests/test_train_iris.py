@@ -2,6 +2,7 @@
 evaluator hook, and closed-loop Graph Reach rollouts."""
 
 import hashlib
+import json
 
 import numpy as np
 import pytest
@@ -65,11 +66,13 @@ def test_image_observations_from_stored_landmarks(tmp_path):
     sha = hashlib.sha256(ckpt.read_bytes()).hexdigest()
     rng = np.random.default_rng(0)
     path = write_lines(tmp_path / "lm.hdf5", lengths=(20, 15), extra_obs={"landmarks": lambda n: rng.uniform(-1, 1, (n, 32)).astype(np.float32)},
-                       attrs={"landmark_ckpt": str(ckpt), "landmark_ckpt_sha256": sha})
+                       attrs={"landmark_ckpt": str(ckpt), "landmark_ckpt_sha256": sha, "landmark_camera": "frontview",
+                              "render_spec": json.dumps({"camera": "frontview", "size": 128, "fast": True})})
     model = train(tiny_config("iris", max_steps=5), path, tmp_path / "run", obs_mode="image", progress=False)
     assert model.spec.mode == "image" and model.spec.keys == ["landmarks"] and model.spec.dim == 32
     policy = load_policy(tmp_path / "run" / "policy.ckpt")
-    assert policy.spec.landmark_sha256 == sha
+    assert policy.spec.landmark_sha256 == sha and policy.spec.camera == "frontview" and policy.spec.image_size == 128
+    assert policy.spec.render_spec["fast"] is True
     assert policy.encoder_blob["sha256"] == sha and policy.encoder_blob["bytes"] == b"encoder weights"  # self-contained
     assert policy.select_action({"landmarks": np.zeros((3, 32))}).shape == (3, 2)
 

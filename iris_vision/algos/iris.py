@@ -65,7 +65,7 @@ class IRIS(PolicyModule):
         s_t, goal = obs[:, 0], obs[:, T]
         # Low level: imitate the window's actions towards its own last state.
         pred, _ = self.actor(torch.cat([obs[:, :T], self.to_code(goal.unsqueeze(1).expand(-1, T, -1), obs[:, :T])], dim=-1))
-        actor_loss = masked_action_loss(pred, batch["actions"], batch["mask"])
+        actor_loss = masked_action_loss(pred, batch["actions"][:, :T], batch["mask"][:, :T])  # windows may be longer (n_step > T)
         # Goals: states T steps ahead of s_t.
         code = self.to_code(goal, s_t)
         if self.goal_vae:

@@ -13,6 +13,7 @@ Batches are gathered with tensor indexing from one random draw: no per-sample Py
 from __future__ import annotations
 
 import hashlib
+import json
 import os
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -49,6 +50,7 @@ class ObsSpec:
     image_size: int | None = None
     landmark_ckpt: str | None = None
     landmark_sha256: str | None = None
+    render_spec: dict | None = None  # how the frames were rendered (data.attrs['render_spec']), for live rendering
 
     @property
     def dim(self) -> int:
@@ -246,21 +248,22 @@ class SequenceDataModule(L.LightningDataModule):
         with open_dataset(cfg.path) as f:
             env_args = read_env_args(f)
             data_attrs = dict(f["data"].attrs)
-        camera = image_size = ckpt = sha = None
+        camera = image_size = ckpt = sha = render = None
         if cfg.obs_mode == "image":
             keys = [LANDMARK_KEY]
+            render = json.loads(data_attrs["render_spec"]) if "render_spec" in data_attrs else None
             if encoder is not None:
                 camera, image_size, ckpt, sha = encoder.camera, int(encoder.image_size), cfg.landmark_ckpt, sha256_of(cfg.landmark_ckpt)
-            else:  # landmarks stored by the encode step: take the encoder's identity from the file
+            else:  # landmarks stored by the encode step: the encoder's identity and the frames' come from the file
                 ckpt, sha = data_attrs.get("landmark_ckpt"), data_attrs.get("landmark_ckpt_sha256")
-                camera, image_size = data_attrs.get("landmark_camera"), data_attrs.get("landmark_image_size")
-                image_size = None if image_size is None else int(image_size)
+                camera = data_attrs.get("landmark_camera") or (render or {}).get("camera")
+                image_size = (render or {}).get("size")
         elif cfg.obs_mode == "low_dim":
             keys = list(cfg.obs_keys or default_obs_keys(env_args))
         else:
             raise ValueError(f"obs mode {cfg.obs_mode!r}: choose low_dim or image")
         self.seq, dims, self.env_args = load_sequences(cfg.path, keys, cfg.filter_key, encoder, camera)
-        self.spec = ObsSpec(cfg.obs_mode, keys, dims, camera, image_size, ckpt, sha)
+        self.spec = ObsSpec(cfg.obs_mode, keys, dims, camera, image_size, ckpt, sha, render)
         self.sampler = WindowSampler(self.seq, cfg.seq_length)
 
     def obs_stats(self) -> tuple[torch.Tensor, torch.Tensor]:
