@@ -2,7 +2,7 @@
 """Pretrain the unsupervised 16-landmark encoder on a dataset's frames.
 
     python scripts/pretrain_landmarks.py --dataset F.hdf5 [--config configs/landmark/lift.yaml]
-        [--max-steps N] [--out DIR] [--set section.key=value ...]
+        [--max-steps N] [--out DIR] [--set section.key=value] ...
 
 Writes DIR/landmarks.ckpt (final), DIR/checkpoints/ (every trainer.checkpoint_every_steps, and
 last.ckpt), DIR/config.yaml (the config as run), DIR/logs/version_<i>/metrics.csv (one version per (re)start), DIR/tensorboard/, and
@@ -25,7 +25,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--config", default=str(ROOT / "configs/landmark/lift.yaml"))
     p.add_argument("--max-steps", type=int, default=None, help="shortcut for --set trainer.max_steps=N")
     p.add_argument("--out", default=None, help="default: runs/landmarks/<dataset name>")
-    p.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE", help="override config values")
+    p.add_argument("--set", dest="overrides", action="extend", nargs="+", default=[], metavar="KEY=VALUE",
+                   help="override config values, e.g. --set data.batch_size=16 (repeatable)")
     p.add_argument("--quiet", action="store_true")
     args = p.parse_args(argv)
 
@@ -33,7 +34,7 @@ def main(argv: list[str] | None = None) -> int:
     from landmark.frames import FrameDataError
     from landmark.train import pretrain
 
-    overrides = args.set + ([f"trainer.max_steps={args.max_steps}"] if args.max_steps is not None else [])
+    overrides = args.overrides + ([f"trainer.max_steps={args.max_steps}"] if args.max_steps is not None else [])
     try:
         cfg = apply_overrides(load_config(args.config), overrides)
     except (OSError, ValueError) as e:

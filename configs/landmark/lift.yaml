@@ -1,5 +1,5 @@
 # Landmark pretraining on Lift frames (scripts/pretrain_landmarks.py). Override any value with
-# --set section.key=value, e.g. --set data.batch_size=16 trainer.max_steps=200.
+# --set section.key=value (repeatable), e.g. --set data.batch_size=16 --set trainer.max_steps=200.
 data:
   camera: frontview
   image_size: 128
