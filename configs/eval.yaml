@@ -5,8 +5,8 @@ seed: 1000
 workers: 1
 num_envs: 10          # episodes stepped in lockstep per group (one batched policy call per step)
 video: 0
-fast_render: true     # image policies: the training frames' render_spec (fast meshes, 2 mm)
-max_error_mm: 2.0
+fast_render: null     # null: as the training frames were made (the checkpoint's render_spec); true/false to force
+max_error_mm: null
 precision: "32"       # "bf16": policy under bf16 autocast (faster IRIS re-planning on AMX CPUs; benchmarks/bench_eval.py)
 horizons:             # by robosuite env_name; scripted demos: Lift 82-682 steps (mean 221), Graph Reach 1823-9138
   Lift: 500

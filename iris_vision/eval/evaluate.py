@@ -54,8 +54,8 @@ class EvalConfig:
     num_envs: int = 10  # episodes stepped in lockstep per group
     video: int = 0  # record the first `video` episodes (MP4 + contact sheet row)
     out: str | None = None  # where videos go (the caller writes metrics.json)
-    fast_render: bool = True  # image policies: must match the training frames' render_spec
-    max_error_mm: float = 2.0
+    fast_render: bool | None = None  # None: as the training frames were rendered (the checkpoint's render_spec)
+    max_error_mm: float | None = None
     precision: str = "32"  # "bf16": the policy acts under bf16 autocast (its MLP/LSTM matmuls; benchmarks/bench_eval.py)
     backend: str = "auto"  # OpenGL backend: auto, egl, osmesa
     progress: bool = True
@@ -125,15 +125,19 @@ class Observer:
         self.keys = list(spec.keys)
         self.image = getattr(spec, "mode", "low_dim") == "image"
         self.encoder = None
+        # Frames as the training frames were made (the dataset's render_spec, kept in the checkpoint),
+        # unless the config says otherwise; RenderSpec's defaults for checkpoints that lack it.
+        made = {k: v for k, v in (getattr(spec, "render_spec", None) or {}).items() if k in RenderSpec.__dataclass_fields__}
+        asked = {k: v for k, v in (("fast", cfg.fast_render), ("max_error_mm", cfg.max_error_mm)) if v is not None}
         if self.image:
             self.encoder = policy.encoder
             camera, size = self.encoder.camera, int(self.encoder.image_size)
             if (spec.camera or camera) != camera or (spec.image_size or size) != size:
                 raise EvaluationError(f"the policy was trained on {spec.camera} {spec.image_size}px frames but its "
                                       f"landmark encoder {self.encoder.checkpoint} reads {camera} {size}px")
-            self.render = RenderSpec(camera=camera, size=size, fast=cfg.fast_render, max_error_mm=cfg.max_error_mm)
+            self.render = RenderSpec(**{**made, **asked, "camera": camera, "size": size})
         else:  # frames only for videos
-            self.render = RenderSpec(fast=cfg.fast_render, max_error_mm=cfg.max_error_mm)
+            self.render = RenderSpec(**asked)
 
     def observe(self, envs: list, raw: list[dict]) -> tuple[dict[str, np.ndarray], np.ndarray | None]:
         """({key: (n, ...)}, frames (n, H, W, 3) or None) for these environments."""
