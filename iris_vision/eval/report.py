@@ -147,8 +147,12 @@ def graph_reach_paths(runs: list[Run], dataset: str | os.PathLike, subset: str, 
         return False
     with h5py.File(dataset, "r") as f:
         demos = [f["data"][n]["obs"]["agent_pos"][()] for n in demo_names(f)[:250]]
-    fig, axes = plt.subplots(1, len(panels), figsize=(3.2 * len(panels), 3.4), dpi=120, squeeze=False)
-    for ax, (algo, run, traces) in zip(axes[0], panels):
+    cols = min(3, len(panels))
+    rows = -(-len(panels) // cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(3.2 * cols, 3.3 * rows + 0.3), dpi=120, squeeze=False)
+    for ax in axes.flat[len(panels):]:
+        ax.axis("off")
+    for ax, (algo, run, traces) in zip(axes.flat, panels):
         for d in demos:
             ax.plot(d[:, 0], d[:, 1], lw=0.4, alpha=0.25, color="#9aaabb")
         for t in list(traces.values())[:max_paths]:
@@ -189,11 +193,12 @@ def make_report(run_dir: str | os.PathLike) -> Path:
     main = next((s for s in ("train", "all") if s in subsets), subsets[0])
     dataset = cfg.get("dataset")
     ev = cfg.get("final_eval", {})
+    chosen = (f"its best checkpoint (training-time evaluation every {cfg['eval_every']} steps on "
+              f"{cfg.get('train_eval', {}).get('episodes')} episodes), re-evaluated" if cfg.get("eval_every") else "its final checkpoint")
     lines = [f"# {cfg.get('name', run_dir.name)}", "",
-             f"Dataset `{dataset}` ({cfg.get('obs', 'low_dim')} observations). Each run reports its best "
-             f"checkpoint (training-time evaluation every {cfg.get('eval_every')} steps on {cfg.get('train_eval', {}).get('episodes')} "
-             f"episodes), re-evaluated on {ev.get('episodes')} fixed instances (seeds {ev.get('seed', 1000)}+i); "
-             "mean ± std (population) over seeds. Task return: mean of 0.999^T / (1 − 0.999) for a success at step T, 0 for a failure.", "",
+             f"Dataset `{dataset}` ({cfg.get('obs', 'low_dim')} observations). Each run reports {chosen} on "
+             f"{ev.get('episodes')} fixed instances (seeds {ev.get('seed', 1000)}+i); mean ± std (population) over seeds. "
+             "Task return: mean of 0.999^T / (1 − 0.999) for a success at step T, 0 for a failure.", "",
              f"## Table I ({SUBSET_NAMES.get(main, main)})", "", *table_one(runs, main, algos)]
     if dataset and Path(dataset).exists():
         with h5py.File(dataset, "r") as f:
