@@ -30,14 +30,13 @@ VARIANTS = {
 }
 
 
-def images_per_second(cfg: dict, dataset: str, variant: dict, steps: int, warmup: int) -> float:
+def images_per_second(cfg: dict, dm, variant: dict, steps: int, warmup: int) -> float:
     from landmark.train import build
 
     cfg = {**cfg, "trainer": {**cfg["trainer"], "channels_last": variant["channels_last"], "compile": variant["compile"]},
            "augment": {**cfg["augment"], "tps_lattice": variant["tps_lattice"]}}
     torch.manual_seed(0)
-    module, dm = build(cfg, dataset, progress=False)
-    dm.setup()
+    module, _ = build(cfg, dm.hparams.dataset, progress=False)
     module.background.copy_(dm.background())
     opt = module.configure_optimizers()
     batches = iter(dm.train_dataloader())
@@ -74,9 +73,13 @@ def main() -> None:
     print(f"torch {torch.__version__}, {torch.get_num_threads()} threads, batch {cfg['data']['batch_size']}, "
           f"{args.steps} timed steps; shipped: channels_last={shipped['channels_last']} compile={shipped['compile']} "
           f"precision={shipped['precision']}")
+    from landmark.train import build
+
+    _, dm = build(cfg, args.dataset, progress=False)
+    dm.setup()  # frames decoded once, shared by every variant
     results = {}
     for name in args.variants.split(","):
-        results[name] = images_per_second(cfg, args.dataset, VARIANTS[name], args.steps, args.warmup + 2 * VARIANTS[name]["compile"])
+        results[name] = images_per_second(cfg, dm, VARIANTS[name], args.steps, args.warmup + 2 * VARIANTS[name]["compile"])
         ratio = results[name] / results["baseline"] if "baseline" in results else float("nan")
         print(f"{name:>14}: {results[name]:6.1f} images/s  ({ratio:.2f}x baseline)", flush=True)
 

@@ -32,7 +32,7 @@ optim:
   weight_decay: 0.0
 trainer:
   max_steps: 800
-  precision: 32-true
+  precision: bf16-mixed   # measured: 2.3x fp32 channels-last on this CPU (benchmarks/bench_landmark.py)
   channels_last: true
   compile: false
   gradient_clip_val: 1.0
