@@ -8,6 +8,8 @@ from pathlib import Path
 
 import yaml
 
+from landmark.config import load_config as load_yaml  # the one YAML-mapping reader of the project
+
 CONFIG_DIR = Path(__file__).resolve().parents[2] / "configs" / "iris"
 
 
@@ -32,14 +34,6 @@ def apply_override(cfg: dict, assignment: str) -> None:
     if keys[-1] not in node:
         raise KeyError(f"override {assignment!r}: no key {path!r} in the config (known here: {sorted(node)})")
     node[keys[-1]] = yaml.safe_load(text)
-
-
-def load_yaml(path: str | os.PathLike) -> dict:
-    with open(path) as f:
-        data = yaml.safe_load(f) or {}
-    if not isinstance(data, dict):
-        raise ValueError(f"{path}: a config file must hold a mapping")
-    return data
 
 
 def load_config(algo: str, files: list[str | os.PathLike] = (), overrides: list[str] = ()) -> dict:
