@@ -29,7 +29,6 @@ from pathlib import Path
 from typing import Any, Callable, Union
 
 import numpy as np
-import yaml
 
 from iris_vision.envs.graph_reach import ENV_TYPE as GRAPH_REACH_TYPE
 from iris_vision.eval.metrics import EpisodeResult, summarize
@@ -87,7 +86,9 @@ def load_source(source: PolicySource):
 
 def task_horizon(env_args: dict) -> int:
     """The fixed horizon for a task, from configs/eval.yaml (`horizons:` by env_name)."""
-    horizons = yaml.safe_load(HORIZONS_FILE.read_text())["horizons"]
+    from iris_vision.algos.config import load_yaml
+
+    horizons = load_yaml(HORIZONS_FILE)["horizons"]
     name = env_args["env_name"]
     if name not in horizons:
         raise EvaluationError(f"{HORIZONS_FILE}: no horizon for task {name!r} (known: {sorted(horizons)}); "
@@ -453,9 +454,9 @@ def _run_pool(source, env_args, cfg: EvalConfig, horizon: int, backend: str, gro
 # ------------------------------------------------------------------------------------------------
 def load_eval_config(path: str | os.PathLike = HORIZONS_FILE, overrides: list[str] = (), **fields) -> EvalConfig:
     """configs/eval.yaml (or `path`), then `key=value` overrides, then explicit fields (None = keep)."""
-    from iris_vision.algos.config import apply_override
+    from iris_vision.algos.config import apply_override, load_yaml
 
-    data = yaml.safe_load(Path(path).read_text()) or {}
+    data = load_yaml(path)
     data.pop("horizons", None)
     for o in overrides:
         apply_override(data, o)

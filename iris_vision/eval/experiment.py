@@ -28,9 +28,9 @@ DEFAULTS = {"obs": "low_dim", "landmark_ckpt": None, "train_config": [], "train_
 
 def load_experiment(path: str | os.PathLike, overrides: list[str] = ()) -> dict:
     """The YAML, defaults filled in, then `key=value` overrides (e.g. seeds=[0] or final_eval.episodes=20)."""
-    from iris_vision.algos.config import apply_override, merge
+    from iris_vision.algos.config import apply_override, load_yaml, merge
 
-    cfg = merge(DEFAULTS, yaml.safe_load(Path(path).read_text()) or {})
+    cfg = merge(DEFAULTS, load_yaml(path))
     missing = [k for k in REQUIRED if k not in cfg]
     if missing:
         raise KeyError(f"{path}: experiment config lacks {missing}")
