@@ -22,7 +22,7 @@ ROOT = Path(__file__).resolve().parents[1]
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--dataset", required=True, help="robomimic-layout HDF5 with obs/<camera>_image")
-    p.add_argument("--config", default=str(ROOT / "configs/landmark/lift.yaml"))
+    p.add_argument("--config", default=str(ROOT / "configs/landmark/lift.yaml"), help="configs/landmark/<task>.yaml")
     p.add_argument("--max-steps", type=int, default=None, help="shortcut for --set trainer.max_steps=N")
     p.add_argument("--out", default=None, help="default: runs/landmarks/<dataset name>")
     p.add_argument("--set", dest="overrides", action="extend", nargs="+", default=[], metavar="KEY=VALUE",

@@ -1,0 +1,42 @@
+# Landmark pretraining on Can (PickPlaceCan) frames (scripts/pretrain_landmarks.py). Override any value with
+# --set section.key=value (repeatable), e.g. --set data.batch_size=16 --set trainer.max_steps=200.
+data:
+  camera: frontview
+  image_size: 128
+  train_key: train        # filter keys of the dataset; held-out demos give validation and pictures
+  valid_key: valid
+  batch_size: 32          # Dundar et al.'s batch
+  other_demo_prob: 1.0    # appearance from another demo's frame (else the same demo, gap steps away)
+  gap: [3, 40]
+  valid_frames: 256
+model:
+  num_landmarks: 16
+  width: 64
+  gaussian_std: 0.05
+loss:
+  background_floor: 0.1
+  scales: 3
+  ssim: 0.0              # (1 - SSIM) weight; 0: off (costs ~15 % of a step)
+  equivariance: 1.0
+  separation: 0.0
+  separation_std: 0.05
+augment:
+  jitter: [0.4, 0.4, 0.4, 0.3]   # brightness, contrast, saturation, hue (Dundar et al.)
+  tps_rotation: 0.39             # pi/8
+  tps_scale: [1.05, 1.15]
+  tps_translation: 0.156         # 10 px of 128 (normalised units: 2 = image width)
+  tps_jitter: 0.031              # 2 px of 128
+  tps_lattice: 32                # spline evaluated on 32x32 points, upsampled (null: at every pixel, 8x slower)
+optim:
+  lr: 1.0e-3
+  weight_decay: 0.0
+trainer:
+  max_steps: 1600         # not yet measured on Can; Lift needed 1600 steps (README)
+  precision: bf16-mixed   # measured: 2.3x fp32 channels-last on this CPU (benchmarks/bench_landmark.py)
+  channels_last: true
+  compile: false
+  gradient_clip_val: 1.0
+  val_every_steps: 200
+  checkpoint_every_steps: 200
+  accelerator: auto
+  seed: 0
