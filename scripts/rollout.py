@@ -33,16 +33,17 @@ def main(argv: list[str] | None = None) -> int:
 
     from iris_vision.algos import load_policy
     from iris_vision.data.files import atomic_output
-    from iris_vision.eval.rollout import episodes_as_dicts, run_episodes, summarize
+    from iris_vision.eval.evaluate import EvalConfig, evaluate
 
     torch.set_num_threads(1)
     seeds = [args.seed + i for i in range(args.episodes)]
+    cfg = EvalConfig(episodes=args.episodes, seed=args.seed, horizon=args.horizon, num_envs=args.num_envs, workers=0)
     rows, results = [], {}
     for ckpt in args.ckpt:
         policy = load_policy(ckpt)
-        episodes = run_episodes(policy, policy.env_args, seeds, args.horizon, args.num_envs)
-        s = summarize(episodes)
-        results[ckpt] = {"algo": policy.algo_name, **s, "episodes": episodes_as_dicts(episodes)}
+        ev = evaluate(lambda: policy, cfg, policy.env_args)
+        s = ev.metrics
+        results[ckpt] = {"algo": policy.algo_name, **s, "per_episode": [e.to_dict() for e in ev.episodes]}
         rows.append(f"| {policy.algo_name} | {ckpt} | {s['success_rate']:.0f} | {s['mean_success_length']:.0f} |")
     print(f"\nseeds {seeds[0]}..{seeds[-1]}, horizon {args.horizon}\n")
     print("| algo | checkpoint | success % | mean successful length |\n|---|---|---|---|")

@@ -13,7 +13,7 @@ import train_iris
 from iris_vision.algos import load_policy
 from iris_vision.data.robomimic_hdf5 import DatasetError
 from iris_vision.envs.graph_reach import GOAL, make_env_args
-from iris_vision.eval.rollout import run_episodes, summarize
+from iris_vision.eval.evaluate import EvalConfig, evaluate
 from iris_vision.training.run import train
 from iris_helpers import tiny_config, write_lines
 
@@ -106,11 +106,13 @@ class _StraightToGoal:
 
 
 def test_graph_reach_rollouts_end_at_success_or_horizon():
-    seeds = [0, 1, 2]
-    ok = run_episodes(_StraightToGoal(), make_env_args(), seeds, horizon=2000, num_envs=2, progress=False)
-    assert [e.seed for e in ok] == seeds and all(e.success for e in ok)
-    assert len({e.length for e in ok}) == 1 and 1300 < ok[0].length < 1400  # (4 - 0.1) / 0.0029 steps
-    short = run_episodes(_StraightToGoal(), make_env_args(), seeds, horizon=100, num_envs=3, progress=False)
-    assert summarize(short) == {"success_rate": 0.0, "mean_success_length": pytest.approx(float("nan"), nan_ok=True),
-                                "episodes": 3.0}
-    assert all(e.length == 100 for e in short)
+    def run(horizon, num_envs):
+        cfg = EvalConfig(episodes=3, seed=0, horizon=horizon, num_envs=num_envs, workers=0, progress=False)
+        return evaluate(_StraightToGoal, cfg, make_env_args())
+
+    ok = run(2000, 2)
+    assert [e.seed for e in ok.episodes] == [0, 1, 2] and all(e.success for e in ok.episodes)
+    assert len({e.length for e in ok.episodes}) == 1 and 1300 < ok.episodes[0].length < 1400  # (4 - 0.1) / 0.0029 steps
+    short = run(100, 3)
+    assert short.metrics["success_rate"] == 0.0 and np.isnan(short.metrics["mean_success_length"])
+    assert short.metrics["episodes"] == 3 and all(e.length == 100 for e in short.episodes)

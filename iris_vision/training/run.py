@@ -33,18 +33,12 @@ def seq_length(algo: dict) -> int:
 
 
 def rollout_evaluator(cfg: dict, progress: bool = False) -> Evaluate:
-    """The built-in evaluate(checkpoint) -> {success_rate, mean_success_length}: low-dim rollouts."""
-    from iris_vision.algos import load_policy
-    from iris_vision.eval.rollout import run_episodes, summarize
+    """The built-in evaluate(checkpoint) -> Table I metrics: the evaluator, in this process, on cfg['rollout']."""
+    from iris_vision.eval.evaluate import EvalConfig, checkpoint_evaluator
 
     r = cfg["rollout"]
-
-    def evaluate(path: str) -> dict[str, float]:
-        policy = load_policy(path)
-        seeds = [r["seed"] + i for i in range(r["episodes"])]
-        return summarize(run_episodes(policy, policy.env_args, seeds, r["horizon"], r["num_envs"], progress=progress))
-
-    return evaluate
+    return checkpoint_evaluator(EvalConfig(episodes=int(r["episodes"]), seed=int(r["seed"]), horizon=int(r["horizon"]),
+                                           num_envs=int(r["num_envs"]), workers=0, progress=progress))
 
 
 def save_config(cfg: dict, path: Path) -> None:
