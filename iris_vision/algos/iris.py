@@ -90,6 +90,10 @@ class IRIS(PolicyModule):
     def reset(self) -> None:
         self._state, self._goal, self._t = None, None, 0
 
+    def current_goal(self) -> torch.Tensor | None:
+        """The goal held for the current T steps in raw observation units (B, D), for videos; None before acting."""
+        return None if self._goal is None else self._goal.float() * self.obs_std + self.obs_mean
+
     def propose_goals(self, obs: torch.Tensor) -> torch.Tensor:
         """The goal to hold for the next T steps, (B, D) normalised."""
         if not self.goal_vae:

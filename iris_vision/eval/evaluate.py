@@ -107,13 +107,9 @@ def make_env(env_args: dict, render):
 
 
 def current_goal(policy) -> np.ndarray | None:
-    """IRIS's held goal in raw observation units (B, D), or None for policies without one.
-
-    IRIS keeps the goal normalised in `_goal` (there is no public accessor yet)."""
-    goal = getattr(policy, "_goal", None)
-    if goal is None:
-        return None
-    return (goal.float() * policy.obs_std + policy.obs_mean).cpu().numpy()
+    """IRIS's held goal in raw observation units (B, D), or None for policies without one."""
+    goal = policy.current_goal() if hasattr(policy, "current_goal") else None
+    return None if goal is None else goal.detach().cpu().numpy()
 
 
 class Observer:
