@@ -7,8 +7,8 @@ landmark_ckpt: runs/quickstart/landmarks/landmarks.ckpt
 algos: [iris]
 seeds: [0]
 subsets: [train]
-train_config: []
+train_config: [configs/experiments/lift_small_train.yaml]   # networks sized for a 2-core CPU (re-planning ~10x cheaper)
 train_overrides: [train.max_steps=3000, train.ckpt_every=1000]
 eval_every: 0
 train_eval: {}
-final_eval: {episodes: 10, num_envs: 10, workers: 2, horizon: 500, video: 2}
+final_eval: {episodes: 10, num_envs: 5, workers: 2, horizon: 500, video: 2}   # two groups of 5: one per worker
