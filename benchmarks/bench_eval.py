@@ -148,7 +148,7 @@ def main(argv: list[str] | None = None) -> int:
 
     pol_ms, pol_bf16_ms = policy_ms("32"), policy_ms("bf16")
 
-    print(f"\n| loop | env steps/s | ms/step | vs bare |\n|---|---|---|---|")
+    print("\n| loop | env steps/s | ms/step | vs bare |\n|---|---|---|---|")
     print(f"| bare: env.step + env.render (same states) | {bare_sps:.1f} | {1e3 / bare_sps:.1f} | 1.00 |")
     print(f"| evaluator: + landmark encoder + policy | {eval_sps:.1f} | {1e3 / eval_sps:.1f} | {bare_sps / eval_sps:.2f}x slower |")
     print(f"| evaluator, policy under bf16 autocast | {bf16_sps:.1f} | {1e3 / bf16_sps:.1f} | {bare_sps / bf16_sps:.2f}x slower |")

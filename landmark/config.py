@@ -36,6 +36,8 @@ def apply_overrides(cfg: dict, overrides: list[str]) -> dict:
 
 
 def save_config(cfg: dict, path: str | os.PathLike) -> None:
+    """Write cfg as YAML via a temporary name, so a reader never sees half a file."""
+    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
     path = os.fspath(path)
     with open(path + ".tmp", "w") as f:
         yaml.safe_dump(cfg, f, sort_keys=False)

@@ -10,7 +10,7 @@ import h5py
 import numpy as np
 import pytest
 
-from conftest import ROOT, assert_same, contents, sha256
+from conftest import ROOT, assert_same, contents
 from iris_vision.render.renderer import NOISE_THRESHOLD, RenderSpec, SceneRenderer, CorruptFrameError, frame_noise
 
 SCRIPT = str(ROOT / "scripts" / "render_images.py")

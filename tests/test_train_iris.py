@@ -11,7 +11,6 @@ import yaml
 
 import train_iris
 from iris_vision.algos import load_policy
-from iris_vision.data.robomimic_hdf5 import DatasetError
 from iris_vision.envs.graph_reach import GOAL, make_env_args
 from iris_vision.eval.evaluate import EvalConfig, evaluate
 from iris_vision.training.run import train

@@ -19,7 +19,8 @@ import lightning as L
 import numpy as np
 import torch
 
-from iris_vision.data.sequence import LANDMARK_KEY, ObsSpec, sha256_of
+from iris_vision.data.sequence import LANDMARK_KEY, ObsSpec
+from landmark.encoder import file_sha256
 
 ALGOS: dict[str, type["PolicyModule"]] = {}
 EMBED_ENCODER_MAX_BYTES = 20 * 1024 * 1024
@@ -124,7 +125,7 @@ class PolicyModule(L.LightningModule):
     def attach_encoder(self, ckpt_path: str | os.PathLike) -> None:
         """Remember the encoder checkpoint (path, hash, and its bytes if small) so the policy is self-contained."""
         data = Path(ckpt_path).read_bytes()
-        self.encoder_blob = {"path": str(ckpt_path), "sha256": sha256_of(ckpt_path),
+        self.encoder_blob = {"path": str(ckpt_path), "sha256": file_sha256(ckpt_path),
                              "bytes": data if len(data) < EMBED_ENCODER_MAX_BYTES else None}
 
     @property
@@ -141,7 +142,7 @@ class PolicyModule(L.LightningModule):
             else:
                 if not blob.get("path") or not Path(blob["path"]).exists():
                     raise FileNotFoundError(f"landmark encoder checkpoint {blob.get('path')!r} not found and not embedded in the policy")
-                if blob.get("sha256") and sha256_of(blob["path"]) != blob["sha256"]:
+                if blob.get("sha256") and file_sha256(blob["path"]) != blob["sha256"]:
                     raise ValueError(f"{blob['path']}: sha256 differs from the one the policy was trained with")
                 self._encoder = LandmarkEncoder.load(blob["path"])
         return self._encoder

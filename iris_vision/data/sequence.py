@@ -12,11 +12,9 @@ Batches are gathered with tensor indexing from one random draw: no per-sample Py
 
 from __future__ import annotations
 
-import hashlib
 import json
 import os
 from dataclasses import asdict, dataclass, field
-from pathlib import Path
 from typing import Callable, Iterator
 
 import h5py
@@ -27,6 +25,7 @@ from torch.utils.data import DataLoader, IterableDataset
 
 from iris_vision.data.robomimic_hdf5 import DatasetError, demo_names, open_dataset, read_env_args, read_masks
 from iris_vision.envs.graph_reach import ENV_TYPE as GRAPH_REACH_TYPE
+from landmark.encoder import file_sha256
 
 ROBOSUITE_LOW_DIM_KEYS = ["robot0_eef_pos", "robot0_eef_quat", "robot0_gripper_qpos", "object-state"]
 GRAPH_REACH_KEYS = ["agent_pos"]
@@ -234,10 +233,6 @@ class DataConfig:
     landmark_ckpt: str | None = None
 
 
-def sha256_of(path: str | os.PathLike) -> str:
-    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
-
-
 class SequenceDataModule(L.LightningDataModule):
     """Loads the split once (in __init__, so the spec and statistics exist before the model is
     built) and serves random windows."""
@@ -253,7 +248,7 @@ class SequenceDataModule(L.LightningDataModule):
             keys = [LANDMARK_KEY]
             render = json.loads(data_attrs["render_spec"]) if "render_spec" in data_attrs else None
             if encoder is not None:
-                camera, image_size, ckpt, sha = encoder.camera, int(encoder.image_size), cfg.landmark_ckpt, sha256_of(cfg.landmark_ckpt)
+                camera, image_size, ckpt, sha = encoder.camera, int(encoder.image_size), cfg.landmark_ckpt, file_sha256(cfg.landmark_ckpt)
             else:  # landmarks stored by the encode step: the encoder's identity and the frames' come from the file
                 ckpt, sha = data_attrs.get("landmark_ckpt"), data_attrs.get("landmark_ckpt_sha256")
                 camera = data_attrs.get("landmark_camera") or (render or {}).get("camera")

@@ -20,6 +20,7 @@ import yaml
 from iris_vision.eval.evaluate import EvalConfig, checkpoint_evaluator, evaluate, load_eval_config, write_outputs
 from iris_vision.eval.metrics import one_line
 from iris_vision.eval.report import subset_dir
+from landmark.config import save_config
 
 REQUIRED = ("name", "dataset", "algos", "seeds", "subsets")
 DEFAULTS = {"obs": "low_dim", "landmark_ckpt": None, "train_config": [], "train_overrides": [], "eval_every": 0,
@@ -71,8 +72,6 @@ def run_one(cfg: dict, subset: str | None, algo: str, seed: int, run_dir: Path, 
 
 def run_experiment(cfg: dict, out: str | os.PathLike, progress: bool = True) -> Path:
     """Every (subset, algo, seed) of `cfg` under `out`; refuses a directory that holds another experiment."""
-    from iris_vision.data.files import atomic_output
-
     out = Path(out)
     saved = out / "experiment.yaml"
     if saved.exists():
@@ -82,8 +81,7 @@ def run_experiment(cfg: dict, out: str | os.PathLike, progress: bool = True) -> 
             raise ValueError(f"{out} holds an experiment with other settings ({changed}); choose another --out, "
                              "or rerun with the same config to resume it")
     else:
-        with atomic_output(saved) as tmp:
-            tmp.write_text(yaml.safe_dump(cfg, sort_keys=False))
+        save_config(cfg, saved)
     for subset in cfg["subsets"]:
         for algo in cfg["algos"]:
             for seed in cfg["seeds"]:

@@ -12,19 +12,17 @@ from __future__ import annotations
 import os
 import warnings
 from pathlib import Path
-from typing import Callable
 
 import lightning as L
 import torch
-import yaml
 from lightning.pytorch.callbacks import ModelCheckpoint, TQDMProgressBar
 from lightning.pytorch.loggers import CSVLogger
 
 from iris_vision.algos import PolicyModule, algo_class
-from iris_vision.data.files import atomic_output
 from iris_vision.data.robomimic_hdf5 import DatasetError
 from iris_vision.data.sequence import DataConfig, ObsSpec, SequenceDataModule
 from iris_vision.training.callbacks import AtomicCheckpointIO, EvalCallback, Evaluate
+from landmark.config import save_config
 
 
 def seq_length(algo: dict) -> int:
@@ -39,11 +37,6 @@ def rollout_evaluator(cfg: dict, progress: bool = False) -> Evaluate:
     r = cfg["rollout"]
     return checkpoint_evaluator(EvalConfig(episodes=int(r["episodes"]), seed=int(r["seed"]), horizon=int(r["horizon"]),
                                            num_envs=int(r["num_envs"]), workers=0, progress=progress))
-
-
-def save_config(cfg: dict, path: Path) -> None:
-    with atomic_output(path) as tmp:
-        tmp.write_text(yaml.safe_dump(cfg, sort_keys=False))
 
 
 def train(cfg: dict, dataset: str | os.PathLike, out: str | os.PathLike, obs_mode: str = "low_dim",
