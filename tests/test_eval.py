@@ -4,6 +4,7 @@ and IRIS policy, reproducibility, crashed workers, and the experiment report."""
 import json
 import os
 import signal
+import time
 
 import numpy as np
 import pytest
@@ -36,32 +37,35 @@ def test_task_return_formula_on_hand_made_episodes():
 
 # --- Graph Reach, with a scripted policy (a factory, so that spawned workers can build it) --------
 class StraightToGoal:
-    """Full speed towards the goal. With `crash_marker`, the first process to reach step 20 of an
-    episode creates that file and kills itself (SIGKILL: no Python cleanup, as a segfault or the OOM killer)."""
+    """Full speed towards the goal. With `fault_marker`, the first process to reach step 20 of an
+    episode creates that file and then `fault`s: "kill" (SIGKILL: no Python cleanup, as a segfault
+    or the OOM killer) or "hang" (sleeps, as a deadlocked renderer)."""
 
     class spec:
         keys = ["agent_pos"]
 
-    def __init__(self, crash_marker=None):
-        self.crash_marker, self.calls = crash_marker, 0
+    def __init__(self, fault_marker=None, fault="kill"):
+        self.fault_marker, self.fault, self.calls = fault_marker, fault, 0
 
     def reset(self):
         self.calls = 0
 
     def select_action(self, obs):
         self.calls += 1
-        if self.crash_marker is not None and self.calls == 20:
+        if self.fault_marker is not None and self.calls == 20:
             try:
-                os.close(os.open(self.crash_marker, os.O_CREAT | os.O_EXCL))  # exactly one process wins
-                os.kill(os.getpid(), signal.SIGKILL)
+                os.close(os.open(self.fault_marker, os.O_CREAT | os.O_EXCL))  # exactly one process wins
+                if self.fault == "kill":
+                    os.kill(os.getpid(), signal.SIGKILL)
+                time.sleep(3600)
             except FileExistsError:
                 pass
         d = GOAL - obs["agent_pos"]
         return d / np.abs(d).max(axis=1, keepdims=True)
 
 
-def straight(crash_marker=None):
-    return StraightToGoal(crash_marker)
+def straight(fault_marker=None, fault="kill"):
+    return StraightToGoal(fault_marker, fault)
 
 
 def test_graph_reach_episodes_end_at_success_or_horizon(tmp_path):
@@ -87,6 +91,16 @@ def test_a_killed_worker_is_an_error_not_a_success(tmp_path):
     assert len(errors) == 1 and "died (exit code -9)" in errors[0].error and not errors[0].success
     assert all(e.success for e in ev.episodes if e.error is None)  # a replacement worker ran the rest
     assert ev.metrics["errors"] == 1 and ev.metrics["success_rate"] == 75.0
+
+
+def test_a_hung_worker_is_killed_and_its_episodes_are_errors(tmp_path):
+    from functools import partial
+
+    cfg = EvalConfig(episodes=3, num_envs=1, workers=1, horizon=1500, hang_timeout_s=3, progress=False)
+    ev = evaluate(partial(straight, str(tmp_path / "hung"), "hang"), cfg, make_env_args())
+    assert (tmp_path / "hung").exists() and [e.seed for e in ev.episodes] == [1000, 1001, 1002]
+    assert "hung" in ev.episodes[0].error and not ev.episodes[0].success
+    assert ev.episodes[1].success and ev.episodes[2].success  # a replacement worker ran the rest
 
 
 # --- live image rollouts: a tiny landmark encoder and a tiny IRIS policy, trained here ----------

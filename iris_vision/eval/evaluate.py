@@ -13,8 +13,9 @@ checkpoint's landmark encoder into `landmarks` (B, 32).
 Workers are spawned processes, each with its own environments and GL context. The parent hands
 one group at a time to an idle worker and so always knows what each worker is running: if a worker
 dies (segfault, OOM kill), that group's episodes are recorded with an error, a new worker takes
-its place, and the evaluation goes on. An exception inside an episode is recorded the same way.
-An error is never a success and never silently dropped (metrics count `errors`).
+its place, and the evaluation goes on. So it goes for a worker that sends nothing for
+`hang_timeout_s` (it reports progress every PROGRESS_EVERY steps), which is killed, and for an
+exception inside an episode. An error is never a success and never silently dropped (metrics count `errors`).
 """
 
 from __future__ import annotations
@@ -34,7 +35,8 @@ from iris_vision.envs.graph_reach import ENV_TYPE as GRAPH_REACH_TYPE
 from iris_vision.eval.metrics import EpisodeResult, summarize
 
 HORIZONS_FILE = Path(__file__).resolve().parents[2] / "configs" / "eval.yaml"
-PROGRESS_EVERY = 50  # steps between progress messages from a worker
+PROGRESS_EVERY = 50  # steps between progress messages from a worker (the hang timeout's heartbeat)
+STARTUP_S = 120.0  # at least this long for a worker to load its policy and build its first environment
 MAX_VIDEO_FRAMES = 1000  # longer episodes are subsampled in time (Graph Reach runs ~10^4 steps)
 
 PolicySource = Union[str, os.PathLike, Callable[[], Any]]  # a checkpoint, or a picklable factory
@@ -57,6 +59,7 @@ class EvalConfig:
     max_error_mm: float | None = None
     precision: str = "32"  # "bf16": the policy acts under bf16 autocast (its MLP/LSTM matmuls; benchmarks/bench_eval.py)
     backend: str = "auto"  # OpenGL backend: auto, egl, osmesa
+    hang_timeout_s: float | None = 600.0  # a worker silent this long (no step progress) is killed; its group ends in errors
     progress: bool = True
 
 
@@ -326,9 +329,11 @@ class _Pool:
         """Pipes with a message or at EOF (their worker exited)."""
         return mp.connection.wait(list(self.procs), timeout)
 
-    def retire(self, conn) -> int | None:
+    def retire(self, conn, kill: bool = False) -> int | None:
         proc = self.procs.pop(conn)
         conn.close()
+        if kill:
+            proc.kill()
         proc.join(timeout=5)
         return proc.exitcode
 
@@ -405,30 +410,43 @@ def _run_pool(source, env_args, cfg: EvalConfig, horizon: int, backend: str, gro
     pool = _Pool(min(cfg.workers, len(groups)), (source, env_args, cfg, horizon, backend))
     todo = list(range(len(groups)))
     holds: dict[Any, int | None] = {conn: None for conn in pool.procs}  # worker pipe -> group it runs
+    heard = {conn: time.monotonic() for conn in pool.procs}  # worker pipe -> when it last sent anything
     idle_deaths = 0
 
     def assign(conn) -> None:
-        holds[conn] = todo.pop(0) if todo else None
-        if holds[conn] is not None:
-            conn.send((holds[conn], groups[holds[conn]]))
+        if not todo:  # nothing left for it: let it go, so that only starting or busy workers are watched
+            conn.send(None)
+            del holds[conn], heard[conn]
+            pool.retire(conn)
+            return
+        holds[conn] = todo.pop(0)
+        conn.send((holds[conn], groups[holds[conn]]))
+
+    def lost(conn, why: str, kill: bool = False) -> None:
+        """A worker that died or hung: its group ends in errors and a replacement takes its place."""
+        nonlocal idle_deaths
+        gid = holds.pop(conn)
+        heard.pop(conn)
+        code = pool.retire(conn, kill)
+        if gid is None:
+            idle_deaths += 1
+            if idle_deaths > 2:
+                raise EvaluationError(f"evaluation workers keep failing before running an episode ({why}, exit code {code})")
+        else:
+            finish(gid, _error_results(groups[gid], f"worker process {why} (exit code {code}) during this episode's group"), {}, {})
+        if todo:
+            new = pool.spawn()
+            holds[new], heard[new] = None, time.monotonic()
 
     try:
         while todo or any(g is not None for g in holds.values()):
             for conn in pool.wait(timeout=1.0):
                 try:
                     msg = conn.recv()
-                except (EOFError, OSError):  # the worker is gone: its group ends in an error
-                    gid = holds.pop(conn)
-                    code = pool.retire(conn)
-                    if gid is None:
-                        idle_deaths += 1
-                        if idle_deaths > 2:
-                            raise EvaluationError(f"evaluation workers keep dying before running an episode (exit code {code})")
-                    else:
-                        finish(gid, _error_results(groups[gid], f"worker process died (exit code {code}) during this episode's group"), {}, {})
-                    if todo:  # a replacement takes its place
-                        holds[pool.spawn()] = None
+                except (EOFError, OSError):  # the worker is gone
+                    lost(conn, "died")
                     continue
+                heard[conn] = time.monotonic()
                 if msg[0] == "fatal":
                     raise EvaluationError(f"evaluation worker could not start:\n{msg[1]}")
                 if msg[0] == "steps":
@@ -441,8 +459,17 @@ def _run_pool(source, env_args, cfg: EvalConfig, horizon: int, backend: str, gro
                         print(f"\nepisodes {[r.index for r in results]} raised:\n{tb}", flush=True)
                     finish(gid, results, traces, sheet)
                     assign(conn)
+            if cfg.hang_timeout_s:
+                now = time.monotonic()
+                for conn in [c for c in holds if now - heard[c] > _silence_limit(cfg, holds[c])]:
+                    lost(conn, f"hung (silent for {now - heard[conn]:.0f} s, hang_timeout_s {cfg.hang_timeout_s:g})", kill=True)
     finally:
         pool.close()
+
+
+def _silence_limit(cfg: EvalConfig, gid: int | None) -> float:
+    """How long a worker may stay silent: hang_timeout_s while it runs a group, at least STARTUP_S before."""
+    return cfg.hang_timeout_s if gid is not None else max(cfg.hang_timeout_s, STARTUP_S)
 
 
 # ------------------------------------------------------------------------------------------------
