@@ -115,7 +115,7 @@ def image_iris(rendered_lift_file, tmp_path_factory):
     assert pretrain_landmarks.main(["--dataset", str(rendered_lift_file), "--out", str(d / "lm"), "--max-steps", "4", "--quiet",
                                     "--set", "data.batch_size=4", "data.valid_frames=8", "model.width=16", "trainer.val_every_steps=4",
                                     "trainer.checkpoint_every_steps=4", "trainer.accelerator=cpu"]) == 0
-    train(tiny_config("iris", max_steps=3), rendered_lift_file, d / "iris", obs_mode="image", landmark_ckpt=str(d / "lm" / "landmarks.ckpt"),
+    train(tiny_config("iris", max_steps=3), rendered_lift_file, d / "iris", obs_mode="image", landmark_ckpt=d / "lm" / "landmarks.ckpt",
           progress=False)
     return d / "iris" / "policy.ckpt", d / "lm" / "landmarks.ckpt"
 
@@ -131,6 +131,8 @@ def test_image_rollout_renders_encodes_and_records(image_iris, rendered_lift_fil
     from landmark.encoder import LandmarkEncoder
 
     ckpt, lm = image_iris
+    # train() was given a Path; the checkpoint keeps a str, so a weights-only (no pickled classes) load reads it
+    assert torch.load(ckpt, weights_only=True)["hyper_parameters"]["spec"]["landmark_ckpt"] == str(lm)
     cfg = EvalConfig(episodes=2, num_envs=2, workers=0, horizon=6, video=1, out=str(tmp_path), progress=False)
     ev = evaluate(str(ckpt), cfg)
     assert [e.length for e in ev.episodes] == [6, 6] and ev.metrics["errors"] == 0

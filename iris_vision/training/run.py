@@ -40,9 +40,10 @@ def rollout_evaluator(cfg: dict, progress: bool = False) -> Evaluate:
 
 
 def train(cfg: dict, dataset: str | os.PathLike, out: str | os.PathLike, obs_mode: str = "low_dim",
-          landmark_ckpt: str | None = None, resume: bool = False, evaluate: Evaluate | None = None,
+          landmark_ckpt: str | os.PathLike | None = None, resume: bool = False, evaluate: Evaluate | None = None,
           progress: bool = True, extra_callbacks: list[L.Callback] = ()) -> PolicyModule:
     out = Path(out)
+    landmark_ckpt = None if landmark_ckpt is None else str(landmark_ckpt)  # a str in the hparams: weights_only loads refuse Paths
     last = out / "checkpoints" / "last.ckpt"
     if resume and not last.exists():
         raise FileNotFoundError(f"{last}: nothing to resume (no last checkpoint); start without --resume")
