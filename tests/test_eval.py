@@ -178,7 +178,7 @@ def test_same_seed_same_results_in_process_or_in_a_worker(image_iris):
         {k: runs[1].metrics[k] for k in ("success_rate", "task_return", "env_steps")}
 
 
-def test_evaluate_script_writes_metrics(image_iris, tmp_path, capsys):
+def test_evaluate_script_writes_metrics(image_iris, rendered_lift_file, tmp_path, capsys):
     ckpt, _ = image_iris
     out = tmp_path / "eval"
     assert evaluate_script.main(["--ckpt", str(ckpt), "--episodes", "2", "--horizon", "3", "--workers", "0",
@@ -187,6 +187,14 @@ def test_evaluate_script_writes_metrics(image_iris, tmp_path, capsys):
     assert {"success_rate", "mean_success_length", "task_return", "episodes", "per_episode", "env_steps_per_s"} <= set(m)
     assert m["episodes"] == 2 and len(m["per_episode"]) == 2 and m["mean_success_length"] is None  # NaN -> null
     assert "success 0.0%" in capsys.readouterr().out and (out / "eval_config.yaml").exists()
+    # Several checkpoints: one directory each under --out, then one table with the demonstrations' row.
+    last = ckpt.parent / "checkpoints" / "last.ckpt"
+    assert evaluate_script.main(["--ckpt", str(ckpt), "--ckpt", str(last), "--episodes", "1", "--horizon", "2", "--workers", "0",
+                                 "--out", str(tmp_path / "both"), "--dataset", str(rendered_lift_file), "--quiet"]) == 0
+    assert json.loads((tmp_path / "both" / "iris_policy" / "metrics.json").read_text())["episodes"] == 1
+    assert json.loads((tmp_path / "both" / "checkpoints_last" / "metrics.json").read_text())["checkpoint"] == str(last)
+    table = [line for line in capsys.readouterr().out.splitlines() if line.startswith("|")]
+    assert len(table) == 5 and str(last) in table[3] and table[4].startswith("| dataset (")
     assert evaluate_script.main(["--ckpt", str(tmp_path / "missing.ckpt"), "--out", str(out)]) == 2
     assert evaluate_script.main(["--ckpt", str(ckpt), "--set", "episode=3", "--out", str(out)]) == 2
 
