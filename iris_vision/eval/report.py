@@ -168,7 +168,7 @@ def graph_reach_paths(runs: list[Run], dataset: str | os.PathLike, subset: str, 
         ax.set_aspect("equal")
         ax.set_xticks([])
         ax.set_yticks([])
-    fig.suptitle("Graph Reach: rollouts (red) over the demonstrations (grey)", fontsize=9)
+    fig.suptitle("Graph Reach: rollouts (red), demos (grey)", fontsize=9)  # fits one 3.2-inch panel
     fig.tight_layout()
     fig.savefig(out)
     plt.close(fig)

@@ -1,0 +1,14 @@
+# Lift from low-dim state (eef pose, gripper, object-state): the same networks and steps as
+# lift_small, so the gap between the two is what the landmarks cost. No rendering in rollouts.
+#   python scripts/run_experiment.py --config configs/experiments/lift_lowdim.yaml
+name: lift_lowdim
+dataset: data/lift.hdf5               # scripts/collect_demos.py --task lift (137 scripted demos)
+obs: low_dim
+algos: [iris, bc_rnn]
+seeds: [0]
+subsets: [train]
+train_config: [configs/experiments/lift_small_train.yaml]
+train_overrides: []
+eval_every: 0
+train_eval: {episodes: 10, num_envs: 10, workers: 1, horizon: 500}
+final_eval: {episodes: 50, num_envs: 25, workers: 2, horizon: 500, video: 0}
