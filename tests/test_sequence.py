@@ -15,7 +15,7 @@ def lines(tmp_path):
 
 
 def test_windows_goals_and_demo_ends(lines):
-    dm = SequenceDataModule(DataConfig(path=str(lines), seq_length=10))
+    dm = SequenceDataModule(DataConfig(path=str(lines), seq_length=10, pad_end=False))
     assert dm.spec.keys == ["agent_pos"] and dm.spec.dims == [2]  # Graph Reach's default key
     # starts 0..N-T per demo, one padded window for the 3-step demo
     assert len(dm.sampler) == 21 + 16 + 1
@@ -35,7 +35,7 @@ def test_windows_goals_and_demo_ends(lines):
 
 
 def test_transition_is_the_window_end_and_terminal_not_bootstrapped(lines):
-    dm = SequenceDataModule(DataConfig(path=str(lines), seq_length=10))
+    dm = SequenceDataModule(DataConfig(path=str(lines), seq_length=10, pad_end=False))
     w = dm.sampler.window(torch.tensor([5, 20, len(dm.sampler) - 1]))
     obs = w["obs"]
     tr = window_transition(obs, w, n=1, gamma=0.9)
@@ -48,6 +48,21 @@ def test_transition_is_the_window_end_and_terminal_not_bootstrapped(lines):
     assert tr3["obs"][:, 0].tolist() == [12.0, 27.0, 200.0]
     assert tr3["return"].tolist() == pytest.approx([0.0, 0.81, 0.81])
     assert tr3["discount"].tolist() == pytest.approx([0.729, 0.0, 0.0])
+
+
+def test_padded_windows_start_at_every_step_and_back_up_the_final_reward(lines):
+    dm = SequenceDataModule(DataConfig(path=str(lines), seq_length=10))  # pad_end is the default
+    assert len(dm.sampler) == 30 + 25 + 3
+    w = dm.sampler.window(torch.arange(30))  # demo 0's windows, from step 0 to step 29
+    assert w["mask"][27].tolist() == [1, 1, 1] + [0] * 7 and w["obs"][27, :, 0].tolist() == [27, 28, 29] + [29] * 8
+    assert w["rewards"][29].tolist() == [1] + [0] * 9
+    # Every one of the last n-1 states starts a transition that ends in the terminal (no bootstrap), so
+    # an n-step backup trains on them rather than only bootstrapping from them.
+    tr = window_transition(w["obs"], w, n=5, gamma=0.9)
+    assert tr["obs"][25:, 0].tolist() == [25, 26, 27, 28, 29]
+    assert tr["return"][25:].tolist() == pytest.approx([0.9**4, 0.9**3, 0.9**2, 0.9, 1.0])
+    assert tr["discount"][25:].tolist() == [0.0] * 5
+    assert tr["obs"][19, 0].item() == 24 and tr["discount"][19].item() == pytest.approx(0.9**5)  # s_24 -> s_29 bootstraps
 
 
 def test_next_obs_supplies_the_final_state(tmp_path):
@@ -94,6 +109,6 @@ def test_landmarks_computed_from_frames(tmp_path):
                             encoder=_MeanColourEncoder())
     assert dm.spec.keys == ["landmarks"] and dm.spec.dims == [32] and dm.spec.camera == "frontview"
     assert dm.spec.image_size == 8 and dm.spec.landmark_sha256 is not None
-    w = dm.sampler.window(torch.tensor([0, 9]))  # demo 0 from step 0; demo 1 from step 0
+    w = dm.sampler.window(torch.tensor([0, 12]))  # demo 0 from step 0; demo 1 from step 0 (demo 0 starts 12 windows)
     assert w["obs"][0, :, 0].tolist() == [0, 1, 2, 3, 4]
     assert w["obs"][1, :, 5].tolist() == [0, 1, 2, 3, 4]

@@ -9,6 +9,8 @@ algos:
     actor: {lstm_hidden: 128, lstm_layers: 2, lr: 1.0e-3}
     goal: {latent_dim: 8, hidden: [256, 256], lr: 1.0e-3, num_samples: 50, residual: true}
     action_vae: {hidden: [256, 256]}
-    critic: {hidden: [256, 256], value_action_samples: 20}
+    # 10-step backups and a faster target: with 1-step ones (tau 0.005) V(s) after 3000 steps was noise
+    # beyond ~50 steps before success, and picking the best of 50 goals by it chose wanderers (0 % on Lift)
+    critic: {hidden: [256, 256], value_action_samples: 20, n_step: 10, tau: 0.05}
   bc_rnn:
     actor: {lstm_hidden: 128, lstm_layers: 2, lr: 1.0e-3}

@@ -12,6 +12,7 @@ train:
 data:
   obs_keys: null          # low_dim: null = the task's default keys (Graph Reach: agent_pos; robosuite: eef pose, gripper, object-state)
   filter_key: train       # train / valid / best_10 / best_50, or null for every demo
+  pad_end: true           # windows start at every step, padded past a demo's end (robomimic's pad_seq_length)
 rollout:                  # the built-in evaluator used when train.eval_every > 0
   episodes: 20
   horizon: 400

@@ -3,6 +3,8 @@
 train:
   max_steps: 12000
   ckpt_every: 2000
+data:
+  pad_end: false          # as the reported Graph Reach runs were trained (windows start at 0..N-T only)
 rollout:
   episodes: 20
   horizon: 10000          # the slowest demo takes ~9100 steps

@@ -178,12 +178,18 @@ def load_sequences(
 
 
 class WindowSampler:
-    """Random length-T windows of a `Sequences`, gathered in one indexing operation per field."""
+    """Random length-T windows of a `Sequences`, gathered in one indexing operation per field.
 
-    def __init__(self, seq: Sequences, seq_length: int):
+    `pad_end` (robomimic's pad_seq_length): a window starts at every step, and those that run past
+    the demo's end are padded (masked steps, the last state repeated). Without it windows start at
+    0..N-T only, and an n-step value backup then bootstraps from the last n-1 states of each demo
+    without ever training on them, so the success reward at the end does not propagate."""
+
+    def __init__(self, seq: Sequences, seq_length: int, pad_end: bool = True):
         self.seq = seq
         self.T = seq_length
-        num_starts = (seq.lengths - seq_length).clamp(min=0) + 1  # starts 0..N-T, or one padded window
+        # every step, or starts 0..N-T (one padded window for a demo shorter than T)
+        num_starts = seq.lengths if pad_end else (seq.lengths - seq_length).clamp(min=0) + 1
         self.start_demo = torch.repeat_interleave(torch.arange(len(seq.lengths)), num_starts)
         self.start_t = torch.cat([torch.arange(int(k)) for k in num_starts])
 
@@ -231,6 +237,7 @@ class DataConfig:
     batch_size: int = 100
     seed: int = 0
     landmark_ckpt: str | None = None
+    pad_end: bool = True  # windows start at every step, padded past the demo's end (WindowSampler)
 
 
 class SequenceDataModule(L.LightningDataModule):
@@ -259,7 +266,7 @@ class SequenceDataModule(L.LightningDataModule):
             raise ValueError(f"obs mode {cfg.obs_mode!r}: choose low_dim or image")
         self.seq, dims, self.env_args = load_sequences(cfg.path, keys, cfg.filter_key, encoder, camera)
         self.spec = ObsSpec(cfg.obs_mode, keys, dims, camera, image_size, ckpt, sha, render)
-        self.sampler = WindowSampler(self.seq, cfg.seq_length)
+        self.sampler = WindowSampler(self.seq, cfg.seq_length, cfg.pad_end)
 
     def obs_stats(self) -> tuple[torch.Tensor, torch.Tensor]:
         """Mean and std of the training split's observations (std floored: constant dims stay finite)."""
@@ -267,7 +274,7 @@ class SequenceDataModule(L.LightningDataModule):
 
     def displacement_std(self, steps: int) -> torch.Tensor:
         """Std of s_{t+steps} - s_t over every window start (raw units)."""
-        w = WindowSampler(self.seq, steps)
+        w = WindowSampler(self.seq, steps, pad_end=False)  # whole T-step displacements only
         d, t = w.start_demo, w.start_t
         end = self.seq.obs_start[d] + torch.minimum(t + steps, self.seq.lengths[d])
         return (self.seq.obs[end] - self.seq.obs[self.seq.obs_start[d] + t]).std(0)

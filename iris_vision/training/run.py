@@ -60,7 +60,8 @@ def train(cfg: dict, dataset: str | os.PathLike, out: str | os.PathLike, obs_mod
         encoder = LandmarkEncoder.load(landmark_ckpt)
     dm = SequenceDataModule(DataConfig(path=str(dataset), obs_mode=obs_mode, obs_keys=cfg["data"]["obs_keys"],
                                        filter_key=cfg["data"]["filter_key"], seq_length=seq_length(cfg["algo"]),
-                                       batch_size=int(t["batch_size"]), seed=int(t["seed"]), landmark_ckpt=landmark_ckpt), encoder)
+                                       batch_size=int(t["batch_size"]), seed=int(t["seed"]), landmark_ckpt=landmark_ckpt,
+                                       pad_end=bool(cfg["data"]["pad_end"])), encoder)
     if resume:
         saved = torch.load(last, map_location="cpu", weights_only=False)["hyper_parameters"]["spec"]
         ObsSpec(**saved).check_matches(dm.spec, dataset)
