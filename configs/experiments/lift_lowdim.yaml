@@ -8,7 +8,7 @@ algos: [iris, bc_rnn]
 seeds: [0]
 subsets: [train]
 train_config: [configs/experiments/lift_small_train.yaml]
-train_overrides: []
-eval_every: 0
+train_overrides: [train.max_steps=12000, train.ckpt_every=3000]
+eval_every: 3000                      # 10 training-time rollouts per checkpoint; the best is kept
 train_eval: {episodes: 10, num_envs: 10, workers: 1, horizon: 500}
 final_eval: {episodes: 50, num_envs: 25, workers: 2, horizon: 500, video: 0}

@@ -1,6 +1,7 @@
 # Lift from images, small enough for this 2-core CPU: IRIS and BC-RNN on 16 landmarks (32-D) of
 # live-rendered 128x128 frames, 1 seed. Needs the frames (scripts/render_images.py) and a landmark
-# encoder (scripts/pretrain_landmarks.py). ~15 min per algorithm, most of it rendering rollouts.
+# encoder (scripts/pretrain_landmarks.py). 12k steps (~10 min per algorithm on one thread), then 50
+# rollouts rendered live.
 #   python scripts/run_experiment.py --config configs/experiments/lift_small.yaml [--set seeds=[0,1,2]]
 # Dataset-size study: --set "subsets=[train,best_50,best_10]".
 name: lift_small
@@ -11,7 +12,7 @@ algos: [iris, bc_rnn]
 seeds: [0]
 subsets: [train]
 train_config: [configs/experiments/lift_small_train.yaml]
-train_overrides: []
+train_overrides: [train.max_steps=12000, train.ckpt_every=3000]
 eval_every: 0                         # > 0: training-time evaluations (train_eval) keep the best checkpoint
 train_eval: {episodes: 10, num_envs: 10, workers: 2, horizon: 500}
-final_eval: {episodes: 20, num_envs: 5, workers: 2, horizon: 500, video: 2}
+final_eval: {episodes: 50, num_envs: 25, workers: 2, horizon: 500, video: 2}
