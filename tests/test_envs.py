@@ -79,8 +79,9 @@ def test_replayed_frame_equals_live_frame(lift_env_args):
     fresh.close()
 
 
-def test_simplified_meshes_are_indistinguishable(lift_env_args):
-    env = RobosuiteEnv(lift_env_args, render=RenderSpec(fast=False))
+@pytest.mark.parametrize("task", ["lift", "can"])  # Can: MuJoCo .msh object meshes, a textured can kept as it is
+def test_simplified_meshes_are_indistinguishable(task):
+    env = RobosuiteEnv(make_env_args(task), render=RenderSpec(fast=False))
     env.reset(seed=2)
     full = env.render().astype(np.float64)
     from iris_vision.render.renderer import SceneRenderer

@@ -243,15 +243,21 @@ def _cached_simplified(src: Path, quality: MeshQuality) -> Path:
 def simplify_model_xml(xml: str, quality: MeshQuality, visible_groups: tuple[int, ...] = (1, 2)) -> str:
     """Return `xml` with every mesh drawn in `visible_groups` pointing at a simplified, cached copy.
 
-    Mesh assets with too few triangles to matter keep their original file.
+    Mesh assets with too few triangles to matter keep their original file, and so do meshes drawn
+    with a textured material (the Can's label): the simplified copies carry no texture coordinates.
     """
     model = mujoco.MjModel.from_xml_string(xml)
-    drawn = set()
+    drawn, textured = set(), set()
     for g in range(model.ngeom):
         if model.geom_type[g] == mujoco.mjtGeom.mjGEOM_MESH and model.geom_group[g] in visible_groups:
             mesh_id = model.geom_dataid[g]
+            name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_MESH, mesh_id)
             if model.mesh_facenum[mesh_id] > quality.min_faces:
-                drawn.add(mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_MESH, mesh_id))
+                drawn.add(name)
+            mat = model.geom_matid[g]
+            if mat >= 0 and (model.mat_texid[mat] >= 0).any():
+                textured.add(name)
+    drawn -= textured
 
     root = ET.fromstring(xml)
     asset = root.find("asset")
@@ -263,4 +269,5 @@ def simplify_model_xml(xml: str, quality: MeshQuality, visible_groups: tuple[int
             if not path.is_absolute():
                 raise ValueError(f"mesh {name!r} has a relative file path {file!r}; resolve asset paths first")
             mesh.set("file", str(_cached_simplified(path, quality)))
+            mesh.attrib.pop("content_type", None)  # e.g. "model/stl": the copy is an OBJ, named so
     return ET.tostring(root, encoding="unicode")
