@@ -3,7 +3,8 @@
 episodes: 100
 seed: 1000
 workers: 1
-num_envs: 10          # episodes stepped in lockstep per group (one batched policy call per step)
+num_envs: 10          # episodes stepped in lockstep per group (one batched policy call per step); image
+                      # policies render in every env: ~0.4 GB each, so keep num_envs x workers within memory
 video: 0
 fast_render: null     # null: as the training frames were made (the checkpoint's render_spec); true/false to force
 max_error_mm: null

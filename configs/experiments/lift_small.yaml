@@ -15,4 +15,4 @@ train_config: [configs/experiments/lift_small_train.yaml]
 train_overrides: [train.max_steps=12000, train.ckpt_every=3000]
 eval_every: 0                         # > 0: training-time evaluations (train_eval) keep the best checkpoint
 train_eval: {episodes: 10, num_envs: 10, workers: 2, horizon: 500}
-final_eval: {episodes: 50, num_envs: 25, workers: 2, horizon: 500, video: 2}
+final_eval: {episodes: 50, num_envs: 5, workers: 2, horizon: 500, video: 2}   # ~0.4 GB per rendering env: 25 per worker OOM-killed one
