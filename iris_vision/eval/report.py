@@ -116,7 +116,7 @@ def learning_curves(runs: list[Run], subset: str, algos: list[str], out: Path) -
             ax.plot(*zip(*c), color=colour, lw=0.6, alpha=0.35)
         steps = sorted(set(s for c in curves for s, _ in c))
         mean = [np.mean([v for c in curves for s, v in c if s == step]) for step in steps]
-        ax.plot(steps, mean, color=colour, lw=1.8, marker="o", ms=3, label=f"{algo} ({len(curves)} seeds)")
+        ax.plot(steps, mean, color=colour, lw=1.8, marker="o", ms=3, label=f"{algo} ({len(curves)} seed{'s' if len(curves) > 1 else ''})")
         drawn = True
     if drawn:
         ax.set_xlabel("gradient steps")
