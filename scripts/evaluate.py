@@ -49,7 +49,7 @@ def main(argv: list[str] | None = None) -> int:
     from iris_vision.data.files import atomic_output
     from iris_vision.data.robomimic_hdf5 import DatasetError
     from iris_vision.eval.evaluate import HORIZONS_FILE, EvaluationError, evaluate, load_eval_config, write_outputs
-    from iris_vision.eval.metrics import one_line
+    from iris_vision.eval.metrics import length_text, one_line
     from iris_vision.eval.report import dataset_row
 
     ckpts = [Path(c) for c in args.ckpt]
@@ -68,8 +68,7 @@ def main(argv: list[str] | None = None) -> int:
         path = write_outputs(ev, out, {"checkpoint": str(ckpt), "seed": cfg.seed, "horizon": ev.horizon})
         print(f"{ckpt}: {one_line(ev.metrics)} -> {path}", flush=True)
         m = ev.metrics
-        length = "–" if m["mean_success_length"] != m["mean_success_length"] else f"{m['mean_success_length']:.0f}"
-        rows.append(f"| {ckpt} | {m['success_rate']:.1f} | {length} | {m['task_return']:.1f} | {m['errors']} |")
+        rows.append(f"| {ckpt} | {m['success_rate']:.1f} | {length_text(m)} | {m['task_return']:.1f} | {m['errors']} |")
         errors += m["errors"]
     if len(ckpts) > 1 or args.dataset:
         print(f"\n{cfg.episodes} episodes each, seeds {cfg.seed}..{cfg.seed + cfg.episodes - 1}\n")

@@ -71,10 +71,11 @@ def straight(fault_marker=None, fault="kill"):
 def test_graph_reach_episodes_end_at_success_or_horizon(tmp_path):
     ev = evaluate(straight, EvalConfig(episodes=3, num_envs=2, workers=0, horizon=2000, progress=False), make_env_args())
     assert [e.seed for e in ev.episodes] == [1000, 1001, 1002] and all(e.success for e in ev.episodes)
-    assert 1300 < ev.episodes[0].length < 1400  # (4 - 0.1) / 0.0029 steps
+    assert len({e.length for e in ev.episodes}) == 1 and 1300 < ev.episodes[0].length < 1400  # (4 - 0.1) / 0.0029 steps
     assert ev.metrics["mean_success_length"] == ev.episodes[0].length
-    short = evaluate(straight, EvalConfig(episodes=2, workers=0, horizon=100, progress=False), make_env_args())
+    short = evaluate(straight, EvalConfig(episodes=3, num_envs=3, workers=0, horizon=100, progress=False), make_env_args())
     assert short.metrics["success_rate"] == 0.0 and all(e.length == 100 for e in short.episodes)
+    assert short.metrics["episodes"] == 3 and np.isnan(short.metrics["mean_success_length"])
     write_outputs(ev, tmp_path)
     key, traces = read_traces(tmp_path / "traces.npz")
     assert key == "agent_pos" and traces[0].shape == (ev.episodes[0].length + 1, 2)

@@ -11,8 +11,6 @@ import yaml
 
 import train_iris
 from iris_vision.algos import load_policy
-from iris_vision.envs.graph_reach import GOAL, make_env_args
-from iris_vision.eval.evaluate import EvalConfig, evaluate
 from iris_vision.training.run import train
 from iris_helpers import tiny_config, write_lines
 
@@ -88,30 +86,3 @@ def test_eval_callback_keeps_the_best_checkpoint(lines, tmp_path):
     train(cfg, lines, tmp_path / "run", evaluate=evaluate, progress=False)
     assert [p.rsplit("/", 1)[1] for p in seen] == ["step_5.ckpt", "step_10.ckpt", "step_15.ckpt"]
     assert step_of(tmp_path / "run" / "eval" / "best.ckpt") == 10
-
-
-class _StraightToGoal:
-    """A scripted stand-in for a policy: full speed towards the goal."""
-
-    class spec:
-        keys = ["agent_pos"]
-
-    def reset(self):
-        pass
-
-    def select_action(self, obs):
-        d = GOAL - obs["agent_pos"]
-        return d / np.abs(d).max(axis=1, keepdims=True)
-
-
-def test_graph_reach_rollouts_end_at_success_or_horizon():
-    def run(horizon, num_envs):
-        cfg = EvalConfig(episodes=3, seed=0, horizon=horizon, num_envs=num_envs, workers=0, progress=False)
-        return evaluate(_StraightToGoal, cfg, make_env_args())
-
-    ok = run(2000, 2)
-    assert [e.seed for e in ok.episodes] == [0, 1, 2] and all(e.success for e in ok.episodes)
-    assert len({e.length for e in ok.episodes}) == 1 and 1300 < ok.episodes[0].length < 1400  # (4 - 0.1) / 0.0029 steps
-    short = run(100, 3)
-    assert short.metrics["success_rate"] == 0.0 and np.isnan(short.metrics["mean_success_length"])
-    assert short.metrics["episodes"] == 3 and all(e.length == 100 for e in short.episodes)

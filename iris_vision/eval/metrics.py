@@ -61,10 +61,15 @@ def summarize(episodes: list[EpisodeResult], wall_s: float | None = None, gamma:
     return out
 
 
+def length_text(m: dict) -> str:
+    """The mean successful length, or a dash when nothing succeeded (NaN)."""
+    length = m["mean_success_length"]
+    return "–" if length != length else f"{length:.0f}"
+
+
 def one_line(m: dict) -> str:
     """`success 81.0% | length 312 | return 730.1 | 100 episodes | 0 errors | 152 steps/s | 4.0 min`"""
-    length = m["mean_success_length"]
-    parts = [f"success {m['success_rate']:.1f}%", "length " + ("–" if length != length else f"{length:.0f}"), f"return {m['task_return']:.1f}",
+    parts = [f"success {m['success_rate']:.1f}%", f"length {length_text(m)}", f"return {m['task_return']:.1f}",
              f"{m['episodes']} episodes", f"{m['errors']} errors" + (" (SEE metrics.json)" if m["errors"] else "")]
     if "env_steps_per_s" in m:
         parts += [f"{m['env_steps_per_s']:.0f} steps/s", f"{m['wall_s'] / 60:.1f} min"]
