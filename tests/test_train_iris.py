@@ -1,5 +1,5 @@
-"""scripts/train_iris.py end to end: run directory, resume, clear errors, image observations, the
-evaluator hook, and closed-loop Graph Reach rollouts."""
+"""scripts/train_iris.py end to end: run directory, resume, clear errors, image observations and the
+evaluator hook (closed-loop rollouts are tests/test_eval.py's)."""
 
 import hashlib
 import json
