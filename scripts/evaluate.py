@@ -3,11 +3,13 @@
 
     python scripts/evaluate.py --ckpt policy.ckpt [--ckpt other.ckpt ...] [--episodes 100] [--horizon H]
         [--workers W] [--seed S] [--video K] [--out DIR] [--dataset F.hdf5] [--config configs/eval.yaml]
-        [--set key=value ...]
+        [--set key=value ...] [--obs low_dim|image|image_proprio]
 
 Episode i uses seed S + i (default 1000), so every model meets the same task instances. Image
-policies (trained with --obs image) render every frame live and encode it with their landmark
-encoder. Writes DIR/metrics.json (success_rate, mean_success_length, task_return, episodes,
+policies (trained with --obs image or image_proprio) render every frame live and encode it with
+their landmark encoder; image_proprio ones also read the robot's eef pose and gripper from the
+simulator. Each checkpoint records its observation mode; with --obs, one trained in another mode
+is an error. Writes DIR/metrics.json (success_rate, mean_success_length, task_return, episodes,
 errors, wall_s, env_steps_per_s, per_episode), DIR/eval_config.yaml, DIR/traces.npz (positions
 per step), and with --video K: DIR/videos/episode_<i>.mp4 and DIR/contact_sheet.png.
 DIR defaults to <ckpt stem>_eval beside the checkpoint; with several checkpoints, --out DIR
@@ -40,6 +42,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override a setting, e.g. --set num_envs=5 (repeatable)")
     p.add_argument("--backend", choices=["auto", "egl", "osmesa"])
+    p.add_argument("--obs", choices=["low_dim", "image", "image_proprio"],
+                   help="the observation mode the checkpoints must have been trained with (default: each one's own)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     args = p.parse_args(argv)
     os.environ.setdefault("OMP_NUM_THREADS", "1")
@@ -57,7 +61,7 @@ def main(argv: list[str] | None = None) -> int:
     for ckpt, out in zip(ckpts, _out_dirs(ckpts, args.out)):
         try:
             cfg = load_eval_config(args.config or HORIZONS_FILE, args.overrides, episodes=args.episodes, horizon=args.horizon,
-                                   workers=args.workers, seed=args.seed, video=args.video, backend=args.backend,
+                                   workers=args.workers, seed=args.seed, video=args.video, backend=args.backend, obs=args.obs,
                                    out=str(out), progress=False if args.quiet else None)
             with atomic_output(out / "eval_config.yaml") as tmp:
                 tmp.write_text(yaml.safe_dump({"checkpoint": str(ckpt), **asdict(cfg)}, sort_keys=False))

@@ -1,7 +1,7 @@
 #!/usr/bin/env python
 """Train IRIS, its ablations or a baseline offline from a robomimic-layout HDF5 file.
 
-    python scripts/train_iris.py --obs {low_dim,image} --dataset F.hdf5 --out DIR
+    python scripts/train_iris.py --obs {low_dim,image,image_proprio} --dataset F.hdf5 --out DIR
         [--algo iris|iris_no_q|iris_no_goal_vae|bc|bc_rnn|bcq] [--config YAML ...]
         [--set section.key=value ...] [--seed S] [--max-steps N] [--filter-key K]
         [--landmark-ckpt C] [--resume]
@@ -11,6 +11,11 @@ file such as configs/iris/graph_reach.yaml), then --set overrides; the merged co
 DIR/config.yaml. --resume continues DIR from its last checkpoint with the config saved there
 (--max-steps may raise the step budget). Writes DIR/policy.ckpt, periodic checkpoints and
 DIR/logs/version_<k>/metrics.csv (one version per start or resume).
+
+--obs: low_dim reads state keys (data.obs_keys); image reads only the 16 landmarks (32-D) of the
+frames, the paper's setting; image_proprio reads the landmarks plus robot0_eef_pos, robot0_eef_quat
+and robot0_gripper_qpos (41-D on robosuite), robomimic's image-policy observations. The mode is
+recorded in the checkpoint, and the evaluator renders frames live for both image modes.
 """
 
 from __future__ import annotations
@@ -21,11 +26,12 @@ import sys
 from pathlib import Path
 
 ALGOS = ["iris", "iris_no_q", "iris_no_goal_vae", "bc", "bc_rnn", "bcq"]
+OBS_MODES = ["low_dim", "image", "image_proprio"]  # iris_vision.data.sequence.OBS_MODES, without importing torch for --help
 
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--obs", default="low_dim", choices=["low_dim", "image"])
+    p.add_argument("--obs", default="low_dim", choices=OBS_MODES)
     p.add_argument("--dataset", required=True)
     p.add_argument("--algo", default="iris", choices=ALGOS)
     p.add_argument("--config", action="append", default=[], help="YAML merged over the defaults (repeatable)")
@@ -34,7 +40,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--seed", type=int)
     p.add_argument("--max-steps", type=int)
     p.add_argument("--filter-key", help="train / valid / best_10 / best_50, or 'none' for all demos")
-    p.add_argument("--landmark-ckpt", help="--obs image: compute landmarks from frames with this encoder")
+    p.add_argument("--landmark-ckpt", help="--obs image / image_proprio: compute landmarks from frames with this encoder")
     p.add_argument("--out", required=True)
     p.add_argument("--resume", action="store_true")
     p.add_argument("--quiet", action="store_true", help="no progress bar")

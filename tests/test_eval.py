@@ -167,6 +167,52 @@ def test_image_rollout_renders_encodes_and_records(image_iris, rendered_lift_fil
     assert ev.trace_key == "robot0_eef_pos" and np.allclose(ev.traces[0], by_hand, atol=1e-5)
 
 
+def test_image_proprio_rollout_adds_the_robot_state_to_live_landmarks(image_iris, rendered_lift_file, tmp_path):
+    from iris_helpers import tiny_config
+
+    from iris_vision.algos import load_policy
+    from iris_vision.data.sequence import PROPRIO_KEYS
+    from iris_vision.envs.robosuite_env import RobosuiteEnv
+    from iris_vision.eval.evaluate import EvaluationError, Observer
+    from iris_vision.training.run import train
+
+    _, lm = image_iris
+    train(tiny_config("iris", max_steps=3), rendered_lift_file, tmp_path / "run", obs_mode="image_proprio", landmark_ckpt=lm,
+          progress=False)
+    ckpt = tmp_path / "run" / "policy.ckpt"
+    ev = evaluate(str(ckpt), EvalConfig(episodes=1, num_envs=1, workers=0, horizon=4, video=1, out=str(tmp_path / "eval"),
+                                        obs="image_proprio", progress=False))
+    assert [e.length for e in ev.episodes] == [4] and ev.metrics["errors"] == 0
+    assert (tmp_path / "eval" / "videos" / "episode_000.mp4").exists()  # goal marks: the landmark part of a 41-D goal
+
+    # What the policy is fed: live landmarks, then the simulator's proprioception, in the checkpoint's key order.
+    policy = load_policy(ckpt)
+    observer = Observer(policy, EvalConfig())
+    env = RobosuiteEnv(policy.env_args, render=observer.render)
+    raw = env.reset(seed=1000)
+    obs, frames = observer.observe([env], [raw])
+    env.close()
+    assert policy.spec.keys == ["landmarks", *PROPRIO_KEYS] and set(obs) == set(policy.spec.keys)
+    x = policy.flat_obs(obs).numpy()
+    assert x.shape == (1, 41) and np.allclose(x[0, :32], policy.encoder(frames).numpy())
+    assert np.allclose(x[0, 32:], np.concatenate([raw[k] for k in PROPRIO_KEYS]))
+    with pytest.raises(EvaluationError, match=r"trained with --obs image_proprio .*cannot be evaluated with --obs image;"):
+        evaluate(str(ckpt), EvalConfig(episodes=1, workers=0, horizon=2, obs="image", progress=False))
+
+
+def test_a_checkpoint_evaluated_in_another_observation_mode_is_a_clear_error(image_iris, tmp_path, capsys):
+    from iris_vision.eval.evaluate import EvaluationError
+
+    ckpt, _ = image_iris
+    with pytest.raises(EvaluationError, match=r"trained with --obs image \(it observes \['landmarks'\]\) and cannot be "
+                                              r"evaluated with --obs image_proprio"):
+        evaluate(str(ckpt), EvalConfig(episodes=1, workers=0, horizon=2, obs="image_proprio", progress=False))
+    assert evaluate_script.main(["--ckpt", str(ckpt), "--obs", "low_dim", "--episodes", "1", "--horizon", "2", "--workers", "0",
+                                 "--out", str(tmp_path / "eval"), "--quiet"]) == 2
+    assert "cannot be evaluated with --obs low_dim" in capsys.readouterr().err
+    assert not (tmp_path / "eval" / "metrics.json").exists()
+
+
 def test_same_seed_same_results_in_process_or_in_a_worker(image_iris):
     ckpt, _ = image_iris
     runs = [evaluate(str(ckpt), EvalConfig(episodes=3, num_envs=2, workers=w, horizon=5, seed=s, progress=False))

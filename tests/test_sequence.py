@@ -1,5 +1,6 @@
 """Windows, goals and transitions index the right steps of robomimic-layout files."""
 
+import numpy as np
 import pytest
 import torch
 
@@ -112,3 +113,84 @@ def test_landmarks_computed_from_frames(tmp_path):
     w = dm.sampler.window(torch.tensor([0, 12]))  # demo 0 from step 0; demo 1 from step 0 (demo 0 starts 12 windows)
     assert w["obs"][0, :, 0].tolist() == [0, 1, 2, 3, 4]
     assert w["obs"][1, :, 5].tolist() == [0, 1, 2, 3, 4]
+
+
+# --- observation modes and their normalisation ----------------------------------------------------
+def _robot_file(path, lengths=(40, 30), proprio: bool = True):
+    """Lines with 32-D landmarks (16 moving over [-1, 1], dim 0 nearly static: sub-pixel jitter) and,
+    with `proprio`, the robot's eef pose and gripper as robosuite stores them."""
+    import numpy as np
+
+    rng = np.random.default_rng(0)
+
+    def landmarks(n):
+        codes = rng.uniform(-1, 1, (n, 32)).astype(np.float32)
+        codes[:, 0] = 0.3 + rng.normal(0, 5e-3, n)  # a landmark that barely moves: jitter of ~0.3 px of a 128 px frame
+        return codes
+
+    extra = {"landmarks": landmarks}
+    if proprio:
+        extra.update({"robot0_eef_pos": lambda n: rng.normal(0, 0.05, (n, 3)),
+                      "robot0_eef_quat": lambda n: rng.normal(0, 1e-4, (n, 4)) + [1, 0, 0, 0],
+                      "robot0_gripper_qpos": lambda n: rng.uniform(-0.04, 0.04, (n, 2))})
+    return write_lines(path, lengths=lengths, extra_obs=extra)
+
+
+def test_observation_mode_sets_the_keys_and_input_width(tmp_path):
+    from iris_vision.data.sequence import PROPRIO_KEYS
+
+    path = _robot_file(tmp_path / "robot.hdf5")
+    image = SequenceDataModule(DataConfig(path=str(path), obs_mode="image", seq_length=4))
+    both = SequenceDataModule(DataConfig(path=str(path), obs_mode="image_proprio", seq_length=4))
+    assert image.spec.keys == ["landmarks"] and image.spec.dim == 32 and image.seq.obs.shape[1] == 32
+    assert both.spec.mode == "image_proprio" and both.spec.keys == ["landmarks", *PROPRIO_KEYS]
+    assert both.spec.dims == [32, 3, 4, 2] and both.spec.dim == 41 and both.seq.obs.shape[1] == 41
+    assert both.spec.image and image.spec.image and both.spec.columns("robot0_eef_quat") == slice(35, 39)
+    # each row is the keys concatenated in the spec's order
+    import h5py
+
+    with h5py.File(path, "r") as f:
+        g = f["data/demo_0/obs"]
+        row = np.concatenate([g[k][3] for k in both.spec.keys]).astype(np.float32)
+    assert torch.equal(both.seq.obs[3], torch.from_numpy(row))
+    with pytest.raises(ValueError, match="image_proprio"):
+        SequenceDataModule(DataConfig(path=str(path), obs_mode="pixels"))
+
+
+def test_image_proprio_without_proprio_keys_is_a_clear_error(tmp_path):
+    path = _robot_file(tmp_path / "frames_only.hdf5", proprio=False)
+    with pytest.raises(DatasetError, match=r"'obs/robot0_eef_pos'.*has no observation.*\n  fix: --obs image_proprio needs"):
+        SequenceDataModule(DataConfig(path=str(path), obs_mode="image_proprio"))
+    SequenceDataModule(DataConfig(path=str(path), obs_mode="image"))  # landmarks alone are enough for image
+
+
+def test_resuming_in_another_observation_mode_is_a_clear_error(tmp_path):
+    path = _robot_file(tmp_path / "robot.hdf5")
+    image = SequenceDataModule(DataConfig(path=str(path), obs_mode="image", seq_length=4)).spec
+    both = SequenceDataModule(DataConfig(path=str(path), obs_mode="image_proprio", seq_length=4)).spec
+    with pytest.raises(DatasetError, match=r"checkpoint was trained with --obs image, this run asks for --obs image_proprio"):
+        image.check_matches(both, path)
+    both.check_matches(both, path)
+
+
+def test_a_static_landmark_is_not_blown_up_to_unit_variance(tmp_path):
+    path = _robot_file(tmp_path / "robot.hdf5")
+    dm = SequenceDataModule(DataConfig(path=str(path), obs_mode="image_proprio", seq_length=4, filter_key=None))
+    mean, std = dm.obs_stats()
+    z = (dm.seq.obs - mean) / std
+    lm = dm.spec.columns("landmarks")
+    # one scale for every landmark coordinate: the pooled std (uniform on [-1, 1]: ~0.57 over 31 moving dims)
+    assert torch.all(std[lm] == std[0]) and 0.5 < std[0].item() < 0.6
+    assert z[:, 0].std().item() < 0.02  # the jitter stays jitter (per-dim z-scores made it unit variance)
+    assert 0.9 < z[:, 1].std().item() < 1.2  # a moving landmark is still of order one
+    # low-dim keys keep their own per-dimension statistics
+    for key in ("robot0_eef_pos", "robot0_gripper_qpos"):
+        cols = dm.spec.columns(key)
+        assert torch.allclose(std[cols], dm.seq.obs[:, cols].std(0).clamp(min=1e-3))
+        assert torch.allclose(z[:, cols].std(0), torch.ones(cols.stop - cols.start), atol=1e-4)
+    # IRIS's residual goal scale (T-step displacement std) shares the landmarks' pooling
+    disp = dm.displacement_std(4)
+    assert torch.all(disp[lm] == disp[0]) and (disp[0] / std[0]).item() > 0.5
+    # low_dim runs are unchanged: per-dimension z-scores
+    low = SequenceDataModule(DataConfig(path=str(path), seq_length=4, filter_key=None))
+    assert torch.allclose(low.obs_stats()[1], low.seq.obs.std(0).clamp(min=1e-3))

@@ -86,3 +86,39 @@ def test_eval_callback_keeps_the_best_checkpoint(lines, tmp_path):
     train(cfg, lines, tmp_path / "run", evaluate=evaluate, progress=False)
     assert [p.rsplit("/", 1)[1] for p in seen] == ["step_5.ckpt", "step_10.ckpt", "step_15.ckpt"]
     assert step_of(tmp_path / "run" / "eval" / "best.ckpt") == 10
+
+
+def _landmark_file(path, proprio: bool):
+    """write_lines with stored 32-D landmarks (and, with `proprio`, the robot's eef pose and gripper)."""
+    rng = np.random.default_rng(0)
+    extra = {"landmarks": lambda n: rng.uniform(-1, 1, (n, 32)).astype(np.float32)}
+    if proprio:
+        extra.update({"robot0_eef_pos": lambda n: rng.normal(0, 0.05, (n, 3)), "robot0_eef_quat": lambda n: rng.normal(0, 0.1, (n, 4)),
+                      "robot0_gripper_qpos": lambda n: rng.uniform(-0.04, 0.04, (n, 2))})
+    return write_lines(path, lengths=(20, 15), extra_obs=extra)
+
+
+def test_observation_mode_sets_the_policy_input_width(tmp_path, capsys):
+    path = _landmark_file(tmp_path / "lm.hdf5", proprio=True)
+    widths = {}
+    for mode in ("image", "image_proprio"):
+        assert train_iris.main(["--obs", mode, "--dataset", str(path), "--algo", "iris", "--out", str(tmp_path / mode),
+                                "--max-steps", "2"] + SMALL) == 0
+        policy = load_policy(tmp_path / mode / "policy.ckpt")
+        assert policy.spec.mode == mode  # recorded in the checkpoint
+        # IRIS's low level reads [s, goal] and its goal cVAE proposes goals in the same space as s
+        widths[mode] = (policy.spec.dim, policy.actor.lstm.input_size, policy.obs_mean.shape[0])
+        obs = {"landmarks": np.zeros((2, 32)), "robot0_eef_pos": np.zeros((2, 3)), "robot0_eef_quat": np.zeros((2, 4)),
+               "robot0_gripper_qpos": np.zeros((2, 2))}
+        assert policy.select_action(obs).shape == (2, 2) and policy.current_goal().shape == (2, policy.spec.dim)
+    assert widths == {"image": (32, 64, 32), "image_proprio": (41, 82, 41)}
+    # resuming the image run on image_proprio observations is refused, naming both modes
+    assert train_iris.main(["--obs", "image_proprio", "--dataset", str(path), "--out", str(tmp_path / "image"), "--resume",
+                            "--max-steps", "4", "--quiet"]) == 2
+    assert "checkpoint was trained with --obs image, this run asks for --obs image_proprio" in capsys.readouterr().err
+    # an image_proprio run on a file without the robot's proprioception says what is missing and what to do
+    bare = _landmark_file(tmp_path / "bare.hdf5", proprio=False)
+    assert train_iris.main(["--obs", "image_proprio", "--dataset", str(bare), "--out", str(tmp_path / "bare"), "--max-steps", "2",
+                            "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "'obs/robot0_eef_pos'" in err and "fix: --obs image_proprio needs" in err

@@ -6,7 +6,7 @@
 # Dataset-size study: --set "subsets=[train,best_50,best_10]".
 name: lift_small
 dataset: data/lift_images.hdf5
-obs: image
+obs: image                            # landmarks only; image_proprio adds eef pose and gripper (41-D); low_dim
 landmark_ckpt: runs/landmarks/lift/landmarks.ckpt
 algos: [iris, bc_rnn]
 seeds: [0]

@@ -97,8 +97,8 @@ class PolicyModule(L.LightningModule):
         if not isinstance(obs, dict):
             x = torch.as_tensor(np.asarray(obs), dtype=torch.float32)
         else:
-            if self.spec.mode == "image" and LANDMARK_KEY not in obs:
-                obs = {LANDMARK_KEY: self.encoder(obs[f"{self.spec.camera}_image"])}
+            if self.spec.image and LANDMARK_KEY not in obs:  # image_proprio's low-dim keys stay beside the landmarks
+                obs = {**obs, LANDMARK_KEY: self.encoder(obs[f"{self.spec.camera}_image"])}
             parts = []
             for key, width in zip(self.spec.keys, self.spec.dims):
                 if key not in obs:

@@ -30,6 +30,20 @@ from landmark.encoder import file_sha256
 ROBOSUITE_LOW_DIM_KEYS = ["robot0_eef_pos", "robot0_eef_quat", "robot0_gripper_qpos", "object-state"]
 GRAPH_REACH_KEYS = ["agent_pos"]
 LANDMARK_KEY = "landmarks"
+# The robot's own state beside the landmarks, as robomimic's image policies observe it (no object
+# state: where the object is must still come from the pixels).
+PROPRIO_KEYS = ["robot0_eef_pos", "robot0_eef_quat", "robot0_gripper_qpos"]
+# What a policy observes (`--obs`): low-dim state keys; landmarks of frames only (the paper's
+# setting); or landmarks plus the robot's proprioception.
+OBS_MODES = ("low_dim", "image", "image_proprio")
+IMAGE_MODES = ("image", "image_proprio")  # modes that read frames: live rendering, a landmark encoder
+
+
+def mode_keys(mode: str) -> list[str] | None:
+    """The observation keys a mode fixes, in the order they are concatenated; None for low_dim (the config's keys)."""
+    if mode not in OBS_MODES:
+        raise ValueError(f"obs mode {mode!r}: choose one of {', '.join(OBS_MODES)}")
+    return {"image": [LANDMARK_KEY], "image_proprio": [LANDMARK_KEY, *PROPRIO_KEYS]}.get(mode)
 
 
 def default_obs_keys(env_args: dict) -> list[str]:
@@ -40,9 +54,9 @@ def default_obs_keys(env_args: dict) -> list[str]:
 @dataclass
 class ObsSpec:
     """What the policy observes, as stored in every checkpoint: keys (concatenated in this order),
-    their widths, and for `mode="image"` the landmark encoder and the frames it was fed."""
+    their widths, and for the image modes the landmark encoder and the frames it was fed."""
 
-    mode: str  # "low_dim" or "image"
+    mode: str  # one of OBS_MODES
     keys: list[str]
     dims: list[int]
     camera: str | None = None
@@ -55,11 +69,26 @@ class ObsSpec:
     def dim(self) -> int:
         return int(sum(self.dims))
 
+    @property
+    def image(self) -> bool:
+        """Observes frames (through the landmark encoder), rendered live at evaluation."""
+        return self.mode in IMAGE_MODES
+
+    def columns(self, key: str) -> slice:
+        """Where `key` sits in the concatenated observation vector."""
+        start = int(sum(self.dims[:self.keys.index(key)]))
+        return slice(start, start + int(self.dims[self.keys.index(key)]))
+
     def to_dict(self) -> dict:
         return asdict(self)
 
     def check_matches(self, other: "ObsSpec", where: str | os.PathLike) -> None:
-        """Raise a DatasetError naming the first key whose width differs (checkpoint vs data)."""
+        """Raise a DatasetError for another observation mode, or naming the first key whose width
+        differs (checkpoint vs data)."""
+        if self.mode != other.mode:
+            raise DatasetError(where, f"observation mode differs: checkpoint was trained with --obs {self.mode}, "
+                               f"this run asks for --obs {other.mode}",
+                               f"resume with --obs {self.mode}, or start a fresh run for --obs {other.mode}")
         if (self.keys, self.dims) == (other.keys, other.dims):
             return
         mine, theirs = dict(zip(self.keys, self.dims)), dict(zip(other.keys, other.dims))
@@ -108,10 +137,15 @@ def _final_obs(g: h5py.Group, key: str, rows: np.ndarray) -> np.ndarray:
     return rows[-1]
 
 
-def _read_obs(g: h5py.Group, path, name: str, key: str) -> np.ndarray:
+def _read_obs(g: h5py.Group, path, name: str, key: str, mode: str = "low_dim") -> np.ndarray:
     if "obs" not in g or key not in g["obs"]:
-        fix = ("encode the frames first (obs/landmarks) or pass --landmark-ckpt" if key == LANDMARK_KEY
-               else "choose keys the file has with --set data.obs_keys=[...]")
+        if key == LANDMARK_KEY:
+            fix = "encode the frames first (obs/landmarks) or pass --landmark-ckpt"
+        elif mode == "image_proprio":
+            fix = (f"--obs image_proprio needs the robot's proprioception {PROPRIO_KEYS} beside the frames: render "
+                   "from a file that stores them (scripts/render_images.py keeps every obs key), or train with --obs image")
+        else:
+            fix = "choose keys the file has with --set data.obs_keys=[...]"
         have = sorted(g["obs"].keys()) if "obs" in g else []
         raise DatasetError(path, f"has no observation '{key}' (it has: {have})", fix, demo=name, key=f"obs/{key}")
     rows = g["obs"][key][()]
@@ -140,9 +174,11 @@ def load_sequences(
     filter_key: str | None,
     encoder: FrameEncoder | None = None,
     camera: str | None = None,
+    mode: str = "low_dim",
 ) -> tuple[Sequences, list[int], dict]:
     """Read a split into tensors. Returns the sequences, each key's width, and the file's env_args.
-    With `encoder`, the landmark key is computed from `obs/<camera>_image` instead of read."""
+    With `encoder`, the landmark key is computed from `obs/<camera>_image` instead of read.
+    `mode` (the observation mode) only shapes the fix a missing key's error suggests."""
     with open_dataset(path) as f:
         env_args = read_env_args(f)
         names = split_names(f, path, filter_key)
@@ -152,7 +188,7 @@ def load_sequences(
         for name in names:
             g = f["data"][name]
             parts = [_encode_frames(g, path, name, camera, encoder) if (encoder is not None and k == LANDMARK_KEY)
-                     else _read_obs(g, path, name, k) for k in spec_keys]
+                     else _read_obs(g, path, name, k, mode) for k in spec_keys]
             widths = [p.shape[1] for p in parts]
             if dims is None:
                 dims = widths
@@ -251,8 +287,8 @@ class SequenceDataModule(L.LightningDataModule):
             env_args = read_env_args(f)
             data_attrs = dict(f["data"].attrs)
         camera = image_size = ckpt = sha = render = None
-        if cfg.obs_mode == "image":
-            keys = [LANDMARK_KEY]
+        keys = mode_keys(cfg.obs_mode)  # raises for an unknown mode
+        if cfg.obs_mode in IMAGE_MODES:
             render = json.loads(data_attrs["render_spec"]) if "render_spec" in data_attrs else None
             if encoder is not None:
                 camera, image_size, ckpt, sha = encoder.camera, int(encoder.image_size), cfg.landmark_ckpt, file_sha256(cfg.landmark_ckpt)
@@ -260,24 +296,41 @@ class SequenceDataModule(L.LightningDataModule):
                 ckpt, sha = data_attrs.get("landmark_ckpt"), data_attrs.get("landmark_ckpt_sha256")
                 camera = data_attrs.get("landmark_camera") or (render or {}).get("camera")
                 image_size = (render or {}).get("size")
-        elif cfg.obs_mode == "low_dim":
-            keys = list(cfg.obs_keys or default_obs_keys(env_args))
         else:
-            raise ValueError(f"obs mode {cfg.obs_mode!r}: choose low_dim or image")
-        self.seq, dims, self.env_args = load_sequences(cfg.path, keys, cfg.filter_key, encoder, camera)
+            keys = list(cfg.obs_keys or default_obs_keys(env_args))
+        self.seq, dims, self.env_args = load_sequences(cfg.path, keys, cfg.filter_key, encoder, camera, cfg.obs_mode)
         self.spec = ObsSpec(cfg.obs_mode, keys, dims, camera, image_size, ckpt, sha, render)
         self.sampler = WindowSampler(self.seq, cfg.seq_length, cfg.pad_end)
 
+    def _pool_landmarks(self, std: torch.Tensor) -> torch.Tensor:
+        """Per-dimension std with the landmark columns replaced by their pooled std, sqrt(mean variance).
+
+        Landmark coordinates share one scale rather than one each: a per-dimension z-score blows the
+        sub-pixel jitter of a nearly static landmark up to unit variance, as large to the networks as
+        the gripper's travel. One scale keeps every coordinate in the same units, so how far each
+        landmark moves, against the others, survives normalisation. (The alternative, a ~1 px floor
+        under per-dimension stds, would depend on the frame size and still rescale each landmark on
+        its own.) Low-dim keys (eef pose, gripper...) are in different units and keep their own."""
+        if LANDMARK_KEY not in self.spec.keys:
+            return std
+        cols = self.spec.columns(LANDMARK_KEY)
+        std = std.clone()
+        std[cols] = std[cols].pow(2).mean().sqrt()
+        return std
+
     def obs_stats(self) -> tuple[torch.Tensor, torch.Tensor]:
-        """Mean and std of the training split's observations (std floored: constant dims stay finite)."""
-        return self.seq.obs.mean(0), self.seq.obs.std(0).clamp(min=1e-3)
+        """Mean and std of the training split's observations: per dimension, one shared std for the
+        landmark coordinates (_pool_landmarks); floored so that constant dims stay finite."""
+        return self.seq.obs.mean(0), self._pool_landmarks(self.seq.obs.std(0)).clamp(min=1e-3)
 
     def displacement_std(self, steps: int) -> torch.Tensor:
-        """Std of s_{t+steps} - s_t over every window start (raw units)."""
+        """Std of s_{t+steps} - s_t over every window start (raw units); pooled over the landmark
+        coordinates, as obs_stats' std is, so that IRIS's residual goals do not blow up a static
+        landmark's jitter either."""
         w = WindowSampler(self.seq, steps, pad_end=False)  # whole T-step displacements only
         d, t = w.start_demo, w.start_t
         end = self.seq.obs_start[d] + torch.minimum(t + steps, self.seq.lengths[d])
-        return (self.seq.obs[end] - self.seq.obs[self.seq.obs_start[d] + t]).std(0)
+        return self._pool_landmarks((self.seq.obs[end] - self.seq.obs[self.seq.obs_start[d] + t]).std(0))
 
     def train_dataloader(self) -> DataLoader:
         # A resumed run draws fresh batches rather than replaying the first ones: the stream's seed

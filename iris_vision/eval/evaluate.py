@@ -5,10 +5,12 @@ Episodes run in fixed groups of `num_envs` environments stepped in lockstep (one
 call per step); group k is always episodes k*num_envs .. and its torch generator is seeded from
 its first episode's seed, so the results do not depend on how many workers share the groups.
 
-Observations are what the policy was trained on: low-dim state keys, or, for `--obs image`
-policies, a frame rendered live with the camera/size/fast-mesh settings the training frames were
-made with (`env.render()` gives the same pixels a replayed dataset frame has) and encoded by the
-checkpoint's landmark encoder into `landmarks` (B, 32).
+Observations are what the policy was trained on, by the observation mode its checkpoint records:
+low-dim state keys, or, for `--obs image` policies, a frame rendered live with the camera/size/
+fast-mesh settings the training frames were made with (`env.render()` gives the same pixels a
+replayed dataset frame has) and encoded by the checkpoint's landmark encoder into `landmarks`
+(B, 32). `--obs image_proprio` policies get those landmarks and, beside them, the robot's
+proprioception keys from the environment's step observation, as low-dim policies get their keys.
 
 Workers are spawned processes, each with its own environments and GL context. The parent hands
 one group at a time to an idle worker and so always knows what each worker is running: if a worker
@@ -58,6 +60,7 @@ class EvalConfig:
     fast_render: bool | None = None  # None: as the training frames were rendered (the checkpoint's render_spec)
     max_error_mm: float | None = None
     precision: str = "32"  # "bf16": the policy acts under bf16 autocast (its MLP/LSTM matmuls; benchmarks/bench_eval.py)
+    obs: str | None = None  # the observation mode the policy must have been trained with; None: whatever its checkpoint says
     backend: str = "auto"  # OpenGL backend: auto, egl, osmesa
     hang_timeout_s: float | None = 600.0  # a worker silent this long (no step progress) is killed; its group ends in errors
     progress: bool = True
@@ -109,6 +112,23 @@ def make_env(env_args: dict, render):
     return RobosuiteEnv(env_args, render=render)
 
 
+def check_obs_mode(spec, expected: str | None, where: str = "the policy") -> str:
+    """The policy's observation mode, after refusing one this evaluator does not know or one other
+    than `expected`: a policy acts only on the inputs it was trained on (an image policy's 32
+    landmarks are not an image_proprio policy's 41 inputs, and neither is a low-dim state)."""
+    from iris_vision.data.sequence import OBS_MODES
+
+    mode = getattr(spec, "mode", "low_dim")  # policy factories (scripted policies) may name keys only
+    if mode not in OBS_MODES:
+        raise EvaluationError(f"{where}: observation mode {mode!r} is unknown to this evaluator (it knows {', '.join(OBS_MODES)})")
+    if expected is not None and expected not in OBS_MODES:
+        raise EvaluationError(f"evaluation obs mode {expected!r}: choose one of {', '.join(OBS_MODES)}")
+    if expected is not None and mode != expected:
+        raise EvaluationError(f"{where} was trained with --obs {mode} (it observes {list(spec.keys)}) and cannot be "
+                              f"evaluated with --obs {expected}; evaluate it as {mode}, or train a policy with --obs {expected}")
+    return mode
+
+
 def current_goal(policy) -> np.ndarray | None:
     """IRIS's held goal in raw observation units (B, D), or None for policies without one."""
     goal = policy.current_goal() if hasattr(policy, "current_goal") else None
@@ -116,14 +136,19 @@ def current_goal(policy) -> np.ndarray | None:
 
 
 class Observer:
-    """Turns environment observations into the policy's input batch; renders and encodes for image policies."""
+    """Turns environment observations into the policy's input batch; renders and encodes for image
+    policies (both image modes), and passes the low-dim keys (all of a low_dim policy's, an
+    image_proprio policy's proprioception) through from the step observation."""
 
     def __init__(self, policy, cfg: EvalConfig):
+        from iris_vision.data.sequence import IMAGE_MODES, LANDMARK_KEY
         from iris_vision.render.renderer import RenderSpec
 
         spec = policy.spec
-        self.keys = list(spec.keys)
-        self.image = getattr(spec, "mode", "low_dim") == "image"
+        self.image = check_obs_mode(spec, cfg.obs) in IMAGE_MODES
+        self.low_dim_keys = [k for k in spec.keys if not (self.image and k == LANDMARK_KEY)]
+        # The landmark part of an observation vector, e.g. of IRIS's held goal (for the videos' goal marks)
+        self.landmark_cols = spec.columns(LANDMARK_KEY) if self.image else None
         self.encoder = None
         # Frames as the training frames were made (the dataset's render_spec, kept in the checkpoint),
         # unless the config says otherwise; RenderSpec's defaults for checkpoints that lack it.
@@ -140,11 +165,18 @@ class Observer:
             self.render = RenderSpec(**asked)
 
     def observe(self, envs: list, raw: list[dict]) -> tuple[dict[str, np.ndarray], np.ndarray | None]:
-        """({key: (n, ...)}, frames (n, H, W, 3) or None) for these environments."""
+        """({key: (n, ...)}, frames (n, H, W, 3) or None) for these environments; the policy
+        concatenates the keys in its checkpoint's order."""
+        obs = {k: np.stack([np.asarray(o[k]) for o in raw]) for k in self.low_dim_keys}
         if not self.image:
-            return {k: np.stack([np.asarray(o[k]) for o in raw]) for k in self.keys}, None
+            return obs, None
         frames = np.stack([env.render() for env in envs])
-        return {"landmarks": self.encoder(frames).cpu().numpy()}, frames
+        obs["landmarks"] = self.encoder(frames).cpu().numpy()
+        return obs, frames
+
+    def goal_landmarks(self, goal: np.ndarray | None) -> np.ndarray | None:
+        """The landmark coordinates of a held goal (D,) in the policy's observation space, or None."""
+        return None if goal is None or not self.image else goal[self.landmark_cols]
 
 
 # ------------------------------------------------------------------------------------------------
@@ -202,7 +234,7 @@ def run_group(policy, observer: Observer, envs: list, items: list[tuple[int, int
         for j, i in enumerate(rows):
             if i in recs and t % recs[i].stride == 0:
                 recs[i].add(frames[j] if frames is not None else envs[i].render(), batch.get("landmarks", [None] * n)[i],
-                            goal[i] if goal is not None and observer.image else None)
+                            observer.goal_landmarks(goal[i] if goal is not None else None))
             raw[i], _, ok, _ = envs[i].step(actions[i])
             length[i] += 1
             if trace_key:
@@ -219,7 +251,7 @@ def run_group(policy, observer: Observer, envs: list, items: list[tuple[int, int
     for i, rec in recs.items():
         obs, frames = observer.observe([envs[i]], [raw[i]])  # the final state, success included
         rec.add(frames[0] if frames is not None else envs[i].render(), obs.get("landmarks", [None])[0],
-                goal[i] if goal is not None and observer.image else None)
+                observer.goal_landmarks(goal[i] if goal is not None else None))
         sheet[items[i][0]] = _write_video(rec, results[i], video_dir)
     return results, {items[i][0]: np.stack(v) for i, v in traces.items()}, sheet
 
@@ -357,6 +389,7 @@ def evaluate(source: PolicySource, cfg: EvalConfig = EvalConfig(), env_args: dic
 
     backend = select_backend(cfg.backend)  # probed once here; workers reuse it
     policy = load_source(source)  # early, clear errors (and the env_args and spec) before any worker starts
+    check_obs_mode(policy.spec, cfg.obs, str(source) if not callable(source) else "the policy")
     env_args = env_args or policy.env_args
     horizon = int(cfg.horizon or task_horizon(env_args))
     if cfg.episodes <= 0 or horizon <= 0:

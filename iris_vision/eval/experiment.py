@@ -23,6 +23,7 @@ from iris_vision.eval.report import subset_dir
 from landmark.config import save_config
 
 REQUIRED = ("name", "dataset", "algos", "seeds", "subsets")
+# obs: low_dim, image or image_proprio (iris_vision.data.sequence.OBS_MODES), for training and evaluation alike
 DEFAULTS = {"obs": "low_dim", "landmark_ckpt": None, "train_config": [], "train_overrides": [], "eval_every": 0,
             "train_eval": {}, "final_eval": {}}
 
@@ -59,12 +60,13 @@ def run_one(cfg: dict, subset: str | None, algo: str, seed: int, run_dir: Path, 
         resume = (run_dir / "checkpoints" / "last.ckpt").exists()
         if not resume and (run_dir / "config.yaml").exists():
             (run_dir / "config.yaml").unlink()  # a start that died before its first checkpoint: start it again
-        scorer = checkpoint_evaluator(_eval_config(cfg["train_eval"], progress=False)) if cfg["eval_every"] else None
+        scorer = checkpoint_evaluator(_eval_config(cfg["train_eval"], progress=False, obs=cfg["obs"])) if cfg["eval_every"] else None
         train(train_cfg, cfg["dataset"], run_dir, obs_mode=cfg["obs"], landmark_ckpt=cfg["landmark_ckpt"], resume=resume,
               evaluate=scorer, progress=progress)
     best = run_dir / "eval" / "best.ckpt"
     ckpt = best if best.exists() else run_dir / "policy.ckpt"
-    ev = evaluate(str(ckpt), _eval_config(cfg["final_eval"], out=str(final), progress=progress))
+    # obs: a run directory's checkpoint from another observation mode is an error, not a silently mixed table
+    ev = evaluate(str(ckpt), _eval_config(cfg["final_eval"], out=str(final), progress=progress, obs=cfg["obs"]))
     write_outputs(ev, final, {"checkpoint": str(ckpt), "algo": algo, "seed": seed, "subset": subset_dir(subset), "horizon": ev.horizon})
     print(f"{subset_dir(subset)}/{algo}/seed_{seed}: {one_line(ev.metrics)}", flush=True)
     return ev.metrics

@@ -20,7 +20,7 @@ from lightning.pytorch.loggers import CSVLogger
 
 from iris_vision.algos import PolicyModule, algo_class
 from iris_vision.data.robomimic_hdf5 import DatasetError
-from iris_vision.data.sequence import DataConfig, ObsSpec, SequenceDataModule
+from iris_vision.data.sequence import IMAGE_MODES, DataConfig, ObsSpec, SequenceDataModule
 from iris_vision.training.callbacks import AtomicCheckpointIO, EvalCallback, Evaluate
 from landmark.config import save_config
 
@@ -54,7 +54,7 @@ def train(cfg: dict, dataset: str | os.PathLike, out: str | os.PathLike, obs_mod
     L.seed_everything(int(t["seed"]), workers=True, verbose=False)
 
     encoder = None
-    if obs_mode == "image" and landmark_ckpt is not None:
+    if obs_mode in IMAGE_MODES and landmark_ckpt is not None:
         from landmark.encoder import LandmarkEncoder  # only image runs need the landmark package
 
         encoder = LandmarkEncoder.load(landmark_ckpt)
@@ -69,7 +69,7 @@ def train(cfg: dict, dataset: str | os.PathLike, out: str | os.PathLike, obs_mod
     model = algo_class(cfg["algo"]["name"])(algo=cfg["algo"], spec=dm.spec.to_dict(), action_dim=dm.seq.action_dim,
                                             env_args=dm.env_args)
     model.fit_stats(dm)
-    if obs_mode == "image" and (landmark_ckpt or dm.spec.landmark_ckpt):
+    if obs_mode in IMAGE_MODES and (landmark_ckpt or dm.spec.landmark_ckpt):
         ckpt = Path(landmark_ckpt or dm.spec.landmark_ckpt)
         if ckpt.exists():
             model.attach_encoder(ckpt)
