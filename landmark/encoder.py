@@ -10,6 +10,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from landmark.checkpoints import CheckpointError, load_checkpoint
 from landmark.model import ModelConfig, PoseEncoder
 
 
@@ -44,12 +45,11 @@ class LandmarkEncoder(nn.Module):
     @classmethod
     def load(cls, path: str | os.PathLike, device: str | torch.device = "cpu") -> "LandmarkEncoder":
         path = Path(path)
-        if not path.exists():
-            raise FileNotFoundError(f"{path}: no such landmark checkpoint; train one with scripts/pretrain_landmarks.py")
-        ckpt = torch.load(path, map_location="cpu", weights_only=True)
-        if "hyper_parameters" not in ckpt or "model" not in ckpt.get("hyper_parameters", {}):
-            raise ValueError(f"{path}: not a landmark checkpoint (no hyper_parameters.model); "
-                             "pass the landmarks.ckpt written by scripts/pretrain_landmarks.py")
+        ckpt = load_checkpoint(path, "landmark checkpoint", "train one with scripts/pretrain_landmarks.py, or copy its "
+                               "landmarks.ckpt again")
+        if not isinstance(ckpt.get("hyper_parameters"), dict) or "model" not in ckpt["hyper_parameters"]:
+            raise CheckpointError(path, "not a landmark checkpoint (no hyper_parameters.model)",
+                                  "pass the landmarks.ckpt written by scripts/pretrain_landmarks.py")
         hp = ckpt["hyper_parameters"]
         enc = cls(ModelConfig(**hp["model"]), hp["camera"], str(path), file_sha256(path))
         prefix = "model.pose."

@@ -10,6 +10,7 @@ from lightning.pytorch.callbacks import ModelCheckpoint
 from lightning.pytorch.loggers import CSVLogger, TensorBoardLogger
 
 from landmark.callbacks import LandmarkPictures
+from landmark.checkpoints import WeightsOnlyCheckpointIO
 from landmark.config import save_config
 from landmark.datamodule import LandmarkDataModule
 from landmark.module import LandmarkModule
@@ -43,10 +44,11 @@ def pretrain(cfg: dict, dataset: str | os.PathLike, out: str | os.PathLike, prog
         gradient_clip_val=t["gradient_clip_val"], val_check_interval=t["val_every_steps"], check_val_every_n_epoch=None,
         num_sanity_val_steps=0, logger=loggers, callbacks=[checkpoints, LandmarkPictures(out)],
         enable_progress_bar=progress, log_every_n_steps=min(50, t["val_every_steps"]), default_root_dir=out,
-        enable_model_summary=progress,
+        enable_model_summary=progress, plugins=[WeightsOnlyCheckpointIO("landmark resume checkpoint")],
     )
     last = out / "checkpoints" / "last.ckpt"
-    trainer.fit(module, datamodule=dm, ckpt_path=last if last.exists() else None)
+    # Resuming reads last.ckpt weights-only (the plugin above), so a tampered file cannot run code.
+    trainer.fit(module, datamodule=dm, ckpt_path=last if last.exists() else None, weights_only=True)
     final = out / "landmarks.ckpt"
     trainer.save_checkpoint(str(final) + ".tmp")
     os.replace(str(final) + ".tmp", final)

@@ -30,6 +30,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--quiet", action="store_true")
     args = p.parse_args(argv)
 
+    from landmark.checkpoints import CheckpointError
     from landmark.config import apply_overrides, load_config
     from landmark.frames import FrameDataError
     from landmark.train import pretrain
@@ -43,7 +44,7 @@ def main(argv: list[str] | None = None) -> int:
     out = Path(args.out or ROOT / "runs" / "landmarks" / Path(args.dataset).stem)
     try:
         final = pretrain(cfg, args.dataset, out, progress=not args.quiet)
-    except FrameDataError as e:
+    except (FrameDataError, CheckpointError) as e:  # CheckpointError: an unreadable checkpoints/last.ckpt
         print(f"error: {e}", file=sys.stderr)
         return 2
     print(f"wrote {final}; pictures in {out}/landmarks.png and {out}/pictures/")

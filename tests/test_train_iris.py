@@ -25,7 +25,7 @@ def lines(tmp_path_factory):
 
 
 def step_of(path):
-    return torch.load(path, map_location="cpu", weights_only=False)["global_step"]
+    return torch.load(path, map_location="cpu", weights_only=True)["global_step"]
 
 
 def test_run_directory_and_resume(lines, tmp_path):

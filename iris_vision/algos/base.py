@@ -10,6 +10,7 @@ on raw environment observations. Algorithms register by name (`@register("bc")`)
 
 from __future__ import annotations
 
+import hashlib
 import os
 import tempfile
 from pathlib import Path
@@ -20,6 +21,7 @@ import numpy as np
 import torch
 
 from iris_vision.data.sequence import LANDMARK_KEY, ObsSpec
+from landmark.checkpoints import CheckpointError, load_checkpoint
 from landmark.encoder import file_sha256
 
 ALGOS: dict[str, type["PolicyModule"]] = {}
@@ -122,10 +124,18 @@ class PolicyModule(L.LightningModule):
         return actions.cpu().numpy()
 
     # --- the landmark encoder, for image policies --------------------------------------------
-    def attach_encoder(self, ckpt_path: str | os.PathLike) -> None:
-        """Remember the encoder checkpoint (path, hash, and its bytes if small) so the policy is self-contained."""
+    def attach_encoder(self, ckpt_path: str | os.PathLike, expected_sha256: str | None = None) -> None:
+        """Remember the encoder checkpoint (path, hash, and its bytes if small) so the policy is self-contained.
+        `expected_sha256`: the encoder that made the training landmarks (the dataset records it); any
+        other file is refused, as the policy would then act through an encoder it never learnt from."""
         data = Path(ckpt_path).read_bytes()
-        self.encoder_blob = {"path": str(ckpt_path), "sha256": file_sha256(ckpt_path),
+        sha = hashlib.sha256(data).hexdigest()  # of the very bytes embedded, not a second read of the file
+        if expected_sha256 is not None and sha != expected_sha256:
+            raise CheckpointError(ckpt_path, f"landmark encoder has sha256 {sha[:12]}..., but the training landmarks were made "
+                                  f"by the encoder with sha256 {expected_sha256[:12]}... (the file was replaced after encoding)",
+                                  "pass --landmark-ckpt with the encoder the landmarks were made with, or re-encode the "
+                                  "dataset with this one (scripts/encode_landmarks.py)")
+        self.encoder_blob = {"path": str(ckpt_path), "sha256": sha,
                              "bytes": data if len(data) < EMBED_ENCODER_MAX_BYTES else None}
 
     @property
@@ -135,6 +145,7 @@ class PolicyModule(L.LightningModule):
 
             blob = self.encoder_blob or {"path": self.spec.landmark_ckpt, "sha256": self.spec.landmark_sha256, "bytes": None}
             if blob.get("bytes") is not None:
+                check_encoder_blob(blob, "this policy")  # again here: the blob may have been set after loading
                 with tempfile.TemporaryDirectory() as d:
                     p = Path(d) / "landmark.ckpt"
                     p.write_bytes(blob["bytes"])
@@ -154,10 +165,33 @@ class PolicyModule(L.LightningModule):
         self.encoder_blob = checkpoint.get("landmark_encoder")
 
 
+def check_encoder_blob(blob: dict | None, where: str | os.PathLike) -> None:
+    """Refuse an embedded landmark encoder whose bytes do not hash to the sha256 recorded beside them
+    (`where`, the checkpoint, names it in the error): the policy would otherwise act through an
+    encoder other than the one it was trained on, or one a third party swapped in."""
+    if blob is None or blob.get("bytes") is None:
+        return
+    if not isinstance(blob["bytes"], bytes) or hashlib.sha256(blob["bytes"]).hexdigest() != blob.get("sha256"):
+        raise CheckpointError(where, f"the embedded landmark encoder ({blob.get('path')}) does not match its recorded "
+                              "sha256: the file was altered or corrupted", "retrain the policy, or copy it again from its source")
+
+
+POLICY_FIX = "retrain it with scripts/train_iris.py, or copy it again from its source"
+
+
 def load_policy(path: str | os.PathLike, map_location: str = "cpu") -> PolicyModule:
-    """Any algorithm's checkpoint, ready to act (eval mode)."""
-    ckpt = torch.load(path, map_location=map_location, weights_only=False)
-    cls = algo_class(ckpt["hyper_parameters"]["algo"]["name"])
-    policy = cls.load_from_checkpoint(path, map_location=map_location)
+    """Any algorithm's checkpoint, ready to act (eval mode). Read once, weights-only: a policy file
+    from elsewhere cannot run code on load."""
+    ckpt = load_checkpoint(path, "policy checkpoint", POLICY_FIX, map_location)
+    hp = ckpt.get("hyper_parameters")
+    if not isinstance(hp, dict) or not isinstance(hp.get("algo"), dict) or "name" not in hp["algo"] or "state_dict" not in ckpt:
+        raise CheckpointError(path, "not a policy checkpoint (no hyper_parameters.algo.name or state_dict)",
+                              "pass a policy.ckpt written by scripts/train_iris.py")
+    check_encoder_blob(ckpt.get("landmark_encoder"), path)
+    # What Lightning's load_from_checkpoint does, on the dict already read (it would read the file again).
+    policy = algo_class(hp["algo"]["name"])(**hp)
+    policy.on_load_checkpoint(ckpt)
+    policy.load_state_dict(ckpt["state_dict"])
+    policy.to(map_location)
     policy.eval()
     return policy

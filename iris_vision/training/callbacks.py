@@ -8,13 +8,14 @@ from pathlib import Path
 from typing import Any, Callable
 
 import lightning as L
-from lightning.pytorch.plugins.io import TorchCheckpointIO
 
 from iris_vision.data.files import atomic_output
+from landmark.checkpoints import WeightsOnlyCheckpointIO
 
 
-class AtomicCheckpointIO(TorchCheckpointIO):
-    """An interrupted save never leaves a truncated checkpoint: write `<name>.partial`, then rename."""
+class AtomicCheckpointIO(WeightsOnlyCheckpointIO):
+    """An interrupted save never leaves a truncated checkpoint: write `<name>.partial`, then rename.
+    Loads (resuming) are weights-only and saves keep plain hyper-parameters (WeightsOnlyCheckpointIO)."""
 
     def save_checkpoint(self, checkpoint: dict[str, Any], path, storage_options: Any | None = None) -> None:
         with atomic_output(path) as tmp:

@@ -19,10 +19,16 @@ from lightning.pytorch.callbacks import ModelCheckpoint, TQDMProgressBar
 from lightning.pytorch.loggers import CSVLogger
 
 from iris_vision.algos import PolicyModule, algo_class
-from iris_vision.data.robomimic_hdf5 import DatasetError
+from iris_vision.algos.base import check_encoder_blob
+from iris_vision.data.robomimic_hdf5 import DatasetError, open_dataset
 from iris_vision.data.sequence import IMAGE_MODES, DataConfig, ObsSpec, SequenceDataModule
 from iris_vision.training.callbacks import AtomicCheckpointIO, EvalCallback, Evaluate
+from landmark.checkpoints import CheckpointError, load_checkpoint
 from landmark.config import save_config
+from landmark.encoder import file_sha256
+
+RESUME_FIX = ("resume from an earlier checkpoint (copy checkpoints/step_<k>.ckpt over checkpoints/last.ckpt), "
+              "or start a fresh run in another --out")
 
 
 def seq_length(algo: dict) -> int:
@@ -39,6 +45,45 @@ def rollout_evaluator(cfg: dict, progress: bool = False) -> Evaluate:
                                            num_envs=int(r["num_envs"]), workers=0, progress=progress))
 
 
+def check_landmark_ckpt_matches_dataset(dataset: str | os.PathLike, landmark_ckpt: str | os.PathLike) -> None:
+    """--landmark-ckpt must be the encoder that made the dataset's stored landmarks, when the dataset
+    records one (data.attrs['landmark_ckpt_sha256']): otherwise the policy would embed an encoder
+    other than the one behind the landmarks it is read beside."""
+    with open_dataset(dataset) as f:
+        recorded = f["data"].attrs.get("landmark_ckpt_sha256")
+    if recorded is None:
+        return
+    recorded = recorded.decode() if isinstance(recorded, bytes) else str(recorded)
+    given = file_sha256(landmark_ckpt)
+    if given != recorded:
+        raise DatasetError(dataset, f"its landmarks were made by the encoder with sha256 {recorded[:12]}..., but "
+                           f"--landmark-ckpt {landmark_ckpt} has sha256 {given[:12]}...",
+                           "pass --landmark-ckpt with the encoder recorded in data.attrs['landmark_ckpt'], or leave "
+                           "--landmark-ckpt out to train on the stored landmarks", key="data.attrs/landmark_ckpt_sha256")
+
+
+def check_resume_checkpoint(ckpt: dict, last: Path, spec: ObsSpec, dataset: str | os.PathLike) -> None:
+    """Before Lightning restores from last.ckpt (`ckpt`, already read weights-only): it must observe
+    what the data holds and, for image runs, come from the encoder that made the data's landmarks,
+    since restoring puts the checkpoint's embedded encoder into the policy."""
+    hp = ckpt.get("hyper_parameters")
+    if not isinstance(hp, dict) or not isinstance(hp.get("spec"), dict):
+        raise CheckpointError(last, "not a policy training checkpoint (no hyper_parameters.spec)", RESUME_FIX)
+    saved = ObsSpec(**hp["spec"])
+    saved.check_matches(spec, dataset)
+    blob = ckpt.get("landmark_encoder")
+    check_encoder_blob(blob, last)
+    fix = "resume with the dataset (and --landmark-ckpt) the run was started with, or start a fresh run"
+    if spec.landmark_sha256 is None:  # low-dim data, or landmarks of an unrecorded encoder: nothing to compare
+        return
+    if saved.landmark_sha256 is not None and saved.landmark_sha256 != spec.landmark_sha256:
+        raise CheckpointError(last, f"it was trained on landmarks of the encoder with sha256 {saved.landmark_sha256[:12]}..., "
+                              f"this dataset's come from the encoder with sha256 {spec.landmark_sha256[:12]}...", fix)
+    if blob is not None and blob.get("sha256") != spec.landmark_sha256:
+        raise CheckpointError(last, f"its embedded landmark encoder has sha256 {str(blob.get('sha256'))[:12]}..., but this "
+                              f"dataset's landmarks come from the encoder with sha256 {spec.landmark_sha256[:12]}...", fix)
+
+
 def train(cfg: dict, dataset: str | os.PathLike, out: str | os.PathLike, obs_mode: str = "low_dim",
           landmark_ckpt: str | os.PathLike | None = None, resume: bool = False, evaluate: Evaluate | None = None,
           progress: bool = True, extra_callbacks: list[L.Callback] = ()) -> PolicyModule:
@@ -49,6 +94,8 @@ def train(cfg: dict, dataset: str | os.PathLike, out: str | os.PathLike, obs_mod
         raise FileNotFoundError(f"{last}: nothing to resume (no last checkpoint); start without --resume")
     if not resume and (out / "config.yaml").exists():
         raise FileExistsError(f"{out} already holds a run; pass --resume to continue it, or choose another --out")
+    # Read (weights-only) before the data load, so that a bad last.ckpt fails at once; compared below.
+    resumed = load_checkpoint(last, "resume checkpoint", RESUME_FIX) if resume else None
     t = cfg["train"]
     torch.set_num_threads(int(t["num_threads"]))
     L.seed_everything(int(t["seed"]), workers=True, verbose=False)
@@ -57,14 +104,14 @@ def train(cfg: dict, dataset: str | os.PathLike, out: str | os.PathLike, obs_mod
     if obs_mode in IMAGE_MODES and landmark_ckpt is not None:
         from landmark.encoder import LandmarkEncoder  # only image runs need the landmark package
 
+        check_landmark_ckpt_matches_dataset(dataset, landmark_ckpt)
         encoder = LandmarkEncoder.load(landmark_ckpt)
     dm = SequenceDataModule(DataConfig(path=str(dataset), obs_mode=obs_mode, obs_keys=cfg["data"]["obs_keys"],
                                        filter_key=cfg["data"]["filter_key"], seq_length=seq_length(cfg["algo"]),
                                        batch_size=int(t["batch_size"]), seed=int(t["seed"]), landmark_ckpt=landmark_ckpt,
                                        pad_end=bool(cfg["data"]["pad_end"])), encoder)
-    if resume:
-        saved = torch.load(last, map_location="cpu", weights_only=False)["hyper_parameters"]["spec"]
-        ObsSpec(**saved).check_matches(dm.spec, dataset)
+    if resumed is not None:
+        check_resume_checkpoint(resumed, last, dm.spec, dataset)
 
     model = algo_class(cfg["algo"]["name"])(algo=cfg["algo"], spec=dm.spec.to_dict(), action_dim=dm.seq.action_dim,
                                             env_args=dm.env_args)
@@ -72,7 +119,7 @@ def train(cfg: dict, dataset: str | os.PathLike, out: str | os.PathLike, obs_mod
     if obs_mode in IMAGE_MODES and (landmark_ckpt or dm.spec.landmark_ckpt):
         ckpt = Path(landmark_ckpt or dm.spec.landmark_ckpt)
         if ckpt.exists():
-            model.attach_encoder(ckpt)
+            model.attach_encoder(ckpt, dm.spec.landmark_sha256)
         elif dm.spec.landmark_sha256 is None:
             raise DatasetError(dataset, f"names landmark checkpoint {ckpt}, which does not exist",
                                "pass --landmark-ckpt with the encoder the landmarks were made with", key="data.attrs/landmark_ckpt")
@@ -95,7 +142,8 @@ def train(cfg: dict, dataset: str | os.PathLike, out: str | os.PathLike, obs_mod
         plugins=[AtomicCheckpointIO()], enable_progress_bar=progress, enable_model_summary=False,
         num_sanity_val_steps=0, limit_val_batches=0,
     )
-    trainer.fit(model, datamodule=dm, ckpt_path=str(last) if resume else None)
+    # Lightning reads last.ckpt through AtomicCheckpointIO, weights-only whatever this says; said anyway.
+    trainer.fit(model, datamodule=dm, ckpt_path=str(last) if resume else None, weights_only=True)
     if trainer.interrupted:  # keep what was learnt; --resume continues from here
         trainer.save_checkpoint(last)
     else:
