@@ -122,3 +122,50 @@ def test_robomimic_1_4_era_env_args_still_build(caplog):
     assert env.action_dim == 7
     env.step(np.zeros(7))
     env.close()
+
+
+@pytest.mark.parametrize("task", ["lift", "can"])
+def test_framed_camera_is_upright_and_keeps_the_workspace_in_frame(task):
+    """frontview_framed: robosuite renders the same frame (flipped) from our XML, and over a scripted
+    demo's states the gripper and the object stay inside the frame, with more px per cm of depth
+    than robosuite's frontview."""
+    import mujoco
+
+    from iris_vision.data.collect import CollectSpec, run_attempt
+    from iris_vision.render.cameras import FRAMED_CAMERA, pixels_per_cm, project, with_camera
+
+    spec = RenderSpec(camera=FRAMED_CAMERA, fast=False)
+    env = RobosuiteEnv(make_env_args(task), render=spec)
+    demo = next(d for d in (run_attempt(CollectSpec(task=task, seed=0), env, k) for k in range(5)) if d is not None)
+    env.reset_to(None, demo.states[0])
+    frame = env.render()
+    assert frame.std() > 20 and frame_noise(frame) < NOISE_THRESHOLD
+
+    import robosuite
+
+    kwargs = dict(env.env_args["env_kwargs"], has_offscreen_renderer=True, use_camera_obs=False)
+    ref = robosuite.make(env.env_args["env_name"], **kwargs)
+    ref.reset()
+    ref.reset_from_xml_string(ref.edit_model_xml(with_camera(env.model_xml(), env.env_args["env_name"], FRAMED_CAMERA)))
+    ref.sim.set_state_from_flattened(env.get_state())
+    ref.sim.forward()
+    raw = ref.sim.render(width=128, height=128, camera_name=FRAMED_CAMERA)
+    ref.close()
+    assert np.abs(frame.astype(int) - raw[::-1]).mean() < 0.5
+    assert np.abs(frame.astype(int) - raw).mean() > 10
+
+    xml = with_camera(env.model_xml(), env.env_args["env_name"], FRAMED_CAMERA)
+    model = mujoco.MjModel.from_xml_string(xml)
+    data = mujoco.MjData(model)
+    site = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, "gripper0_right_grip_site")
+    obj = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "cube_main" if task == "lift" else "Can_main")
+    for state in demo.states[:: max(1, len(demo.states) // 20)]:
+        data.qpos[:] = state[1 : 1 + model.nq]
+        mujoco.mj_kinematics(model, data)
+        mujoco.mj_camlight(model, data)
+        uv = project(model, data, FRAMED_CAMERA, np.stack([data.site_xpos[site], data.xpos[obj]]), 128)
+        assert (uv > 2).all() and (uv < 126).all(), uv
+    wide = pixels_per_cm(model, data, "frontview", data.site_xpos[site], 128)
+    framed = pixels_per_cm(model, data, FRAMED_CAMERA, data.site_xpos[site], 128)
+    assert framed[0] > wide[0]  # depth (x), the axis the front view barely sees
+    env.close()

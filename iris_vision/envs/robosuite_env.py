@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from iris_vision.render.cameras import with_camera
 from iris_vision.render.renderer import RenderSpec, SceneRenderer
 
 TASKS = {"lift": "Lift", "can": "PickPlaceCan"}
@@ -194,7 +195,8 @@ class RobosuiteEnv:
             if self._renderer is not None:
                 self._past_rerenders += self._renderer.rerenders
                 self._renderer.close()
-            self._renderer = SceneRenderer(self.model_xml(), self.render_spec)
+            xml = with_camera(self.model_xml(), self.env_args["env_name"], self.render_spec.camera)
+            self._renderer = SceneRenderer(xml, self.render_spec)
             self._rendered_model = model
         self._renderer.sync(model, self.env.sim.data._data)
         return self._renderer.render()

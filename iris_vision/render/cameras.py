@@ -1,0 +1,79 @@
+"""The framed front camera: robosuite's front view, raised and zoomed onto each task's workspace.
+
+robosuite's `frontview` (1.6, 0, 1.45) m, 15° down, 45° field of view, leaves the table and robot
+a quarter of a 128 px frame and sees 1 cm of depth as 0.29 px. `frontview_framed` stays in front
+of the robot, facing it, but looks down 30° from 1.6 m and narrows the view to the workspace:
+every visual geom of the arm, gripper and objects (and Can's bins) over all collected demos' states
+stays inside the frame. Depth then moves the image 2.5x as much; y and z about as much as before.
+
+The camera is added to the XML the renderer compiles, so it works for any file of the task,
+including files made elsewhere; robosuite's own cameras keep their meaning.
+"""
+
+from __future__ import annotations
+
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass
+
+import numpy as np
+
+from iris_vision.gl_backend import ensure_backend
+
+ensure_backend()  # MUJOCO_GL must be set before mujoco is imported
+
+import mujoco  # noqa: E402
+
+FRAMED_CAMERA = "frontview_framed"
+
+
+@dataclass(frozen=True)
+class CameraPose:
+    pos: tuple[float, float, float]  # metres, world frame
+    xyaxes: tuple[float, float, float, float, float, float]  # the camera's right and up axes in world coordinates
+    fovy: float  # vertical field of view, degrees
+
+
+# Fitted by the smallest field of view that keeps every visual geom's bounding box (the arm without
+# its pedestal, the gripper, the objects, the bins) 3 px inside a 128 px frame over every 10th state
+# of the collected demos, from 1.6 m at 30° elevation; then widened by 2° for instances no demo had.
+FRAMED_POSES: dict[str, CameraPose] = {
+    "Lift": CameraPose((1.807, 0.011, 2.402), (0.0, 1.0, 0.0, -0.5, 0.0, 0.866), 29.7),
+    "PickPlaceCan": CameraPose((2.102, -0.057, 2.513), (0.0, 1.0, 0.0, -0.5, 0.0, 0.866), 32.7),
+}
+
+
+def framed_pose(env_name: str) -> CameraPose:
+    if env_name not in FRAMED_POSES:
+        raise ValueError(f"no {FRAMED_CAMERA} camera is fitted for env {env_name!r} (fitted: {sorted(FRAMED_POSES)}); "
+                         "render with --camera frontview")
+    return FRAMED_POSES[env_name]
+
+
+def with_camera(xml: str, env_name: str, camera: str) -> str:
+    """`xml` with `camera` in its worldbody when it is the framed camera and missing; else `xml` unchanged."""
+    if camera != FRAMED_CAMERA:
+        return xml
+    root = ET.fromstring(xml)
+    world = root.find("worldbody")
+    if world is None:
+        raise ValueError("the model XML has no <worldbody>")
+    if any(c.get("name") == FRAMED_CAMERA for c in world.iter("camera")):
+        return xml
+    pose = framed_pose(env_name)
+    ET.SubElement(world, "camera", name=FRAMED_CAMERA, mode="fixed", pos=" ".join(map(str, pose.pos)),
+                  xyaxes=" ".join(map(str, pose.xyaxes)), fovy=str(pose.fovy))
+    return ET.tostring(root, encoding="unicode")
+
+
+def project(model: mujoco.MjModel, data: mujoco.MjData, camera: str, points: np.ndarray, size: int) -> np.ndarray:
+    """(N, 3) world points -> (N, 2) pixel coordinates (column, row) in an upright size x size frame."""
+    cam = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, camera)
+    rel = (np.atleast_2d(points) - data.cam_xpos[cam]) @ data.cam_xmat[cam].reshape(3, 3)  # x right, y up, -z ahead
+    focal = (size / 2) / np.tan(np.radians(model.cam_fovy[cam]) / 2)
+    return size / 2 + focal * np.stack([rel[:, 0], -rel[:, 1]], 1) / -rel[:, 2:]
+
+
+def pixels_per_cm(model: mujoco.MjModel, data: mujoco.MjData, camera: str, point: np.ndarray, size: int) -> np.ndarray:
+    """How far (px) 1 cm of motion of `point` along world x, y and z moves its image in a size x size frame."""
+    moved = project(model, data, camera, point + 0.01 * np.eye(3), size)
+    return np.linalg.norm(moved - project(model, data, camera, point, size), axis=1)
