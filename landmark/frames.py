@@ -28,6 +28,22 @@ def image_key(camera: str) -> str:
     return f"{camera}_image"
 
 
+def only_camera(path: str | os.PathLike) -> str:
+    """The camera whose frames the file holds (`obs/<camera>_image` of its first demo); an error unless exactly one."""
+    path = Path(path)
+    with _open(path) as f:
+        names = sorted(f.get("data", {}).keys(), key=_demo_order)
+        if not names:
+            raise FrameDataError(path, "has no demos under data/", "a robomimic dataset keeps its demos under data/demo_<i>")
+        obs = f["data"][names[0]].get("obs", {})
+        cameras = sorted(k[: -len("_image")] for k in obs if k.endswith("_image"))
+    if len(cameras) != 1:
+        raise FrameDataError(path, f"has frames of {len(cameras)} cameras ({cameras})",
+                             "render one camera with scripts/render_images.py, or name it with --set data.camera=NAME",
+                             demo=names[0], key="obs")
+    return cameras[0]
+
+
 def _demo_order(name: str) -> tuple[int, str]:
     m = re.fullmatch(r"demo_(\d+)", name)
     return (int(m.group(1)) if m else 1 << 62, name)

@@ -43,3 +43,15 @@ def separation(landmarks: torch.Tensor, std: float) -> torch.Tensor:
     d2 = torch.cdist(landmarks, landmarks).pow(2)
     off_diagonal = ~torch.eye(k, dtype=torch.bool, device=landmarks.device)
     return torch.exp(-d2 / (2 * std**2))[:, off_diagonal].mean()
+
+
+def stillness(landmarks: torch.Tensor, min_std: float) -> torch.Tensor:
+    """Penalty for landmarks that barely move over the batch: mean over landmarks of relu(1 - std / min_std)^2.
+
+    A batch holds frames of many demos and times, so a landmark on the arm or the object spreads
+    over the frame while one parked on the static scene (a bin corner, the robot's base) does not.
+    Nothing in the reconstruction loss moves a parked landmark (the appearance path already
+    rebuilds the static scene); this does, and it is zero for every landmark that moves `min_std`.
+    """
+    std = landmarks.float().var(0).sum(-1).clamp_min(1e-12).sqrt()  # (K,) spread of each landmark over the batch
+    return torch.relu(1 - std / min_std).pow(2).mean()

@@ -12,10 +12,12 @@ from landmark.warps import colour_jitter, random_tps, warp_images, warp_points
 LOSS_DEFAULTS = {
     "background_floor": 0.1,  # weight of static pixels relative to a pixel that changed fully
     "scales": 3,  # L1 at 128, 64, 32 px
-    "ssim": 0.5,
+    "ssim": 0.0,
     "equivariance": 1.0,
     "separation": 0.0,
     "separation_std": 0.05,
+    "stillness": 0.0,
+    "stillness_std": 0.05,  # normalised units (2 = image width): about 3 px of 128
 }
 AUGMENT_DEFAULTS = {"jitter": [0.4, 0.4, 0.4, 0.3], "tps_rotation": 0.39, "tps_scale": [1.05, 1.15],
                     "tps_translation": 0.156, "tps_jitter": 0.031, "tps_lattice": 32}
@@ -59,6 +61,8 @@ class LandmarkModule(L.LightningModule):
             out["equivariance"] = c["equivariance"] * losses.equivariance(landmarks, warp_points(warped_landmarks, warp))
         if c["separation"]:
             out["separation"] = c["separation"] * losses.separation(landmarks, c["separation_std"])
+        if c["stillness"]:
+            out["stillness"] = c["stillness"] * losses.stillness(landmarks, c["stillness_std"])
         out["loss"] = sum(out.values())
         return out
 

@@ -13,16 +13,18 @@ from landmark.callbacks import LandmarkPictures
 from landmark.checkpoints import WeightsOnlyCheckpointIO
 from landmark.config import save_config
 from landmark.datamodule import LandmarkDataModule
+from landmark.frames import only_camera
 from landmark.module import LandmarkModule
 
 
 def build(cfg: dict, dataset: str | os.PathLike, progress: bool = True) -> tuple[LandmarkModule, LandmarkDataModule]:
     d, t = cfg["data"], cfg["trainer"]
-    dm = LandmarkDataModule(dataset, camera=d["camera"], image_size=d["image_size"], train_key=d["train_key"],
+    camera = d["camera"] or only_camera(dataset)  # null: the frames the dataset was rendered with
+    dm = LandmarkDataModule(dataset, camera=camera, image_size=d["image_size"], train_key=d["train_key"],
                             valid_key=d["valid_key"], batch_size=d["batch_size"], other_demo_prob=d["other_demo_prob"],
                             gap=tuple(d["gap"]), valid_frames=d["valid_frames"], progress=progress)
     module = LandmarkModule(model={**cfg["model"], "image_size": d["image_size"]}, loss=cfg["loss"], augment=cfg["augment"],
-                            optim=cfg["optim"], camera=d["camera"], channels_last=t["channels_last"])
+                            optim=cfg["optim"], camera=camera, channels_last=t["channels_last"])
     if t["compile"]:
         module.model.compile()  # in place: state_dict keys unchanged
     return module, dm

@@ -203,3 +203,29 @@ def test_probe_scores_landmarks_beside_both_baselines(trained, rendered_lift_fil
     assert table in capsys.readouterr().out + "\n"
     for word in ("landmarks R²", "untrained R²", "pca32 R²", "| eef |", "| object |", "| gripper |", "jitter"):
         assert word in table
+
+
+def test_stillness_penalty_is_zero_for_moving_landmarks_and_positive_for_parked_ones():
+    from landmark.losses import stillness
+
+    g = torch.Generator().manual_seed(0)
+    moving = torch.rand(32, 16, 2, generator=g) * 1.6 - 0.8  # spread over the frame
+    assert stillness(moving, 0.05).item() == 0.0
+    parked = moving.clone()
+    parked[:, 3] = torch.tensor([0.2, -0.4]) + 0.001 * torch.randn(32, 2, generator=g)  # one landmark on a static spot
+    assert stillness(parked, 0.05).item() > 0.9 / 16
+    parked.requires_grad_(True)
+    stillness(parked, 0.05).backward()
+    assert parked.grad[:, 3].abs().sum() > 0 and parked.grad[:, :3].abs().sum() == 0  # only the parked one is pushed
+
+
+def test_camera_null_takes_the_one_camera_the_dataset_has(rendered_lift_file, tmp_path):
+    from landmark.frames import FrameDataError, only_camera
+
+    assert only_camera(rendered_lift_file) == "frontview"
+    two = tmp_path / "two_cameras.hdf5"
+    with h5py.File(rendered_lift_file, "r") as src, h5py.File(two, "w") as dst:
+        src.copy("data", dst)
+        dst["data/demo_0/obs/agentview_image"] = src["data/demo_0/obs/frontview_image"][()]
+    with pytest.raises(FrameDataError, match="2 cameras"):
+        only_camera(two)

@@ -1,7 +1,7 @@
 # Landmark pretraining on Lift frames (scripts/pretrain_landmarks.py). Override any value with
 # --set section.key=value (repeatable), e.g. --set data.batch_size=16 --set trainer.max_steps=200.
 data:
-  camera: frontview
+  camera: null            # null: the one camera the dataset has frames of (render_images.py --camera)
   image_size: 128
   train_key: train        # filter keys of the dataset; held-out demos give validation and pictures
   valid_key: valid
@@ -20,6 +20,8 @@ loss:
   equivariance: 1.0
   separation: 0.0
   separation_std: 0.05
+  stillness: 1.0          # penalty on landmarks that barely move over a batch (parked on the static scene)
+  stillness_std: 0.05     # spread below which a landmark counts as parked, normalised units (~3 px of 128)
 augment:
   jitter: [0.4, 0.4, 0.4, 0.3]   # brightness, contrast, saturation, hue (Dundar et al.)
   tps_rotation: 0.39             # pi/8
