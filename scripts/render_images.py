@@ -2,6 +2,7 @@
 """Render camera frames for every state of a robomimic-layout dataset.
 
     python scripts/render_images.py --dataset IN.hdf5 --out OUT.hdf5 [--camera frontview] [--size 128]
+        [--landmark-ckpt C] (camera and size of the frames landmark checkpoint C was trained on)
         [--workers N] [--backend auto|egl|osmesa] [--full-meshes] [--max-error-mm 2.0]
 
 Writes obs/<camera>_image (N, size, size, 3) uint8, upright (and next_obs/... where IN has next_obs),
@@ -19,8 +20,9 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--dataset", required=True, help="input robomimic-layout HDF5 with states and model_file")
     p.add_argument("--out", required=True, help="output HDF5 (written as OUT.partial, renamed when complete)")
-    p.add_argument("--camera", default="frontview")
-    p.add_argument("--size", type=int, default=128)
+    p.add_argument("--camera", default=None, help="camera (default frontview; frontview_framed: raised and zoomed on the task's workspace)")
+    p.add_argument("--size", type=int, default=None, help="frame side in pixels (default 128)")
+    p.add_argument("--landmark-ckpt", default=None, help="render what this landmark checkpoint reads: its camera and size")
     p.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="render processes (default: one per core)")
     p.add_argument("--backend", default="auto", choices=["auto", "egl", "osmesa"])
     p.add_argument("--full-meshes", action="store_true", help="render the original visual meshes (slower; no simplification)")
@@ -41,7 +43,21 @@ def main(argv: list[str] | None = None) -> int:
     from iris_vision.render.render_dataset import render_dataset
     from iris_vision.render.renderer import RenderSpec
 
-    spec = RenderSpec(camera=args.camera, size=args.size, fast=not args.full_meshes,
+    camera, size = args.camera or "frontview", args.size or 128
+    if args.landmark_ckpt:
+        from landmark import LandmarkEncoder
+
+        try:
+            encoder = LandmarkEncoder.load(args.landmark_ckpt)
+        except (OSError, ValueError) as e:
+            print(f"error: {e}", file=sys.stderr)
+            return 2
+        if (args.camera or encoder.camera) != encoder.camera or (args.size or encoder.image_size) != encoder.image_size:
+            print(f"error: --landmark-ckpt {args.landmark_ckpt} reads {encoder.camera} {encoder.image_size}px frames, "
+                  f"but --camera {camera} --size {size} was asked; fix: drop --camera/--size", file=sys.stderr)
+            return 2
+        camera, size = encoder.camera, int(encoder.image_size)
+    spec = RenderSpec(camera=camera, size=size, fast=not args.full_meshes,
                       max_error_mm=args.max_error_mm)
     try:
         report = render_dataset(args.dataset, args.out, spec, workers=args.workers, backend=backend, progress=not args.quiet)

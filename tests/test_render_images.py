@@ -119,3 +119,28 @@ def test_corrupt_read_back_is_rerendered_and_counted(lift_env_args):
         renderer.render()
     renderer.close()
     env.close()
+
+
+def test_landmark_ckpt_picks_its_camera_and_size(random_lift_file, tmp_path, capsys):
+    """A 64 px frontview_framed encoder: --landmark-ckpt renders 64 px frontview_framed frames, and refuses another --size."""
+    import pretrain_landmarks
+    import render_images
+
+    frames = tmp_path / "framed64.hdf5"
+    assert render_images.main(["--dataset", str(random_lift_file), "--out", str(frames), "--camera", "frontview_framed",
+                               "--size", "64", "--workers", "1", "--quiet"]) == 0
+    tiny = ["data.image_size=64", "data.batch_size=4", "data.valid_frames=4", "model.width=8", "trainer.max_steps=2",
+            "trainer.val_every_steps=2", "trainer.checkpoint_every_steps=2", "trainer.accelerator=cpu"]
+    assert pretrain_landmarks.main(["--dataset", str(frames), "--out", str(tmp_path / "lm"), "--quiet",
+                                    *[f for item in tiny for f in ("--set", item)]]) == 0
+    ckpt = str(tmp_path / "lm" / "landmarks.ckpt")
+    out = tmp_path / "again.hdf5"
+    assert render_images.main(["--dataset", str(random_lift_file), "--out", str(out), "--landmark-ckpt", ckpt,
+                               "--workers", "1", "--quiet"]) == 0
+    with h5py.File(out, "r") as f, h5py.File(frames, "r") as g:
+        assert f["data/demo_0/obs/frontview_framed_image"].shape[1:] == (64, 64, 3)
+        assert np.array_equal(f["data/demo_0/obs/frontview_framed_image"][()], g["data/demo_0/obs/frontview_framed_image"][()])
+    assert render_images.main(["--dataset", str(random_lift_file), "--out", str(tmp_path / "x.hdf5"), "--landmark-ckpt", ckpt,
+                               "--size", "128", "--quiet"]) == 2
+    assert "drop --camera/--size" in capsys.readouterr().err
+    assert not (tmp_path / "x.hdf5").exists()
