@@ -9,12 +9,13 @@ cd "$(dirname "$0")"
 OUT=${OUT:-runs/quickstart}
 DEMOS=${DEMOS:-20}
 LANDMARK_STEPS=${LANDMARK_STEPS:-300}
+CAMERA=${CAMERA:-frontview_framed}   # or robosuite's frontview
 mkdir -p "$OUT"
 PY=.venv/bin/python
 [ -f "$OUT/demos.hdf5" ] || $PY scripts/collect_demos.py --task lift --num-demos "$DEMOS" --out "$OUT/demos.hdf5"
 $PY scripts/dataset_info.py --dataset "$OUT/demos.hdf5"
-[ -f "$OUT/frames.hdf5" ] || $PY scripts/render_images.py --dataset "$OUT/demos.hdf5" --out "$OUT/frames.hdf5"
-$PY scripts/contact_sheet.py --dataset "$OUT/frames.hdf5" --out "$OUT/frames.png"
+[ -f "$OUT/frames.hdf5" ] || $PY scripts/render_images.py --dataset "$OUT/demos.hdf5" --out "$OUT/frames.hdf5" --camera "$CAMERA"
+$PY scripts/contact_sheet.py --dataset "$OUT/frames.hdf5" --out "$OUT/frames.png" --camera "$CAMERA"
 [ -f "$OUT/landmarks/landmarks.ckpt" ] ||
     $PY scripts/pretrain_landmarks.py --dataset "$OUT/frames.hdf5" --out "$OUT/landmarks" --max-steps "$LANDMARK_STEPS"
 $PY scripts/probe_landmarks.py --ckpt "$OUT/landmarks/landmarks.ckpt" --dataset "$OUT/frames.hdf5"
