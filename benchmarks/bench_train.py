@@ -7,7 +7,7 @@ module.
     python benchmarks/bench_train.py [--algos iris,bc,...] [--steps 30] [--warmup 5] [--threads 1]
 
 For scale: robomimic's own IRIS at these sizes trains at about 6 steps/s on this 2-core machine
-(DESIGN, issue 5; quoted, not measured here).
+(a figure quoted from an earlier measurement, not measured here).
 """
 
 from __future__ import annotations
@@ -82,8 +82,8 @@ def main(argv: list[str] | None = None) -> int:
         for algo in args.algos.split(","):
             fp32 = steps_per_second(algo, "32-true", dataset, args.steps, args.warmup, args.threads)
             bf16 = steps_per_second(algo, "bf16-mixed", dataset, args.steps, args.warmup, args.threads)
-            print(f"| {algo} | {fp32:.2f} | {bf16:.2f} | {bf16 / fp32:.2f} | {max(fp32, bf16) / ROBOMIMIC_IRIS_STEPS_PER_S:.2f} |",
-                  flush=True)
+            vs_robomimic = max(fp32, bf16) / ROBOMIMIC_IRIS_STEPS_PER_S
+            print(f"| {algo} | {fp32:.2f} | {bf16:.2f} | {bf16 / fp32:.2f} | {vs_robomimic:.2f} |", flush=True)
     return 0
 
 

@@ -1,4 +1,4 @@
-# Evaluation protocol (DESIGN §8): a fixed horizon per task; episode i uses seed + i.
+# Evaluation protocol (docs/design.md): a fixed horizon per task; episode i uses seed + i.
 #   python scripts/evaluate.py --ckpt policy.ckpt [--episodes 100] [--horizon H] [--set num_envs=5]
 episodes: 100
 seed: 1000

@@ -17,7 +17,7 @@ class FramePairs(Dataset):
 
     The source is, with probability `other_demo_prob`, any frame of another demo, else a frame of
     the same demo `gap` steps away. Other demos put the cube elsewhere, so the decoder cannot copy
-    the target's cube from the source and has to place it from the landmarks (DESIGN §6).
+    the target's cube from the source and has to place it from the landmarks (docs/design.md, The landmark model).
     """
 
     def __init__(self, frames: Frames, other_demo_prob: float, gap: tuple[int, int], seed: int | None = None):

@@ -1,5 +1,5 @@
 # Defaults shared by every algorithm; each <algo>.yaml adds its `algo:` section (robomimic's
-# defaults, DESIGN §7, unless noted). Override anything: --set train.batch_size=50
+# defaults, see docs/design.md, unless noted). Override anything: --set train.batch_size=50
 train:
   seed: 0
   batch_size: 100

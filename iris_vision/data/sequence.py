@@ -3,9 +3,10 @@
 Each demo of N steps contributes its N+1 observations s_0..s_N (s_N is `next_obs[N-1]` when the
 file has next_obs, else s_{N-1} repeated, robomimic's end padding) and its N actions, rewards and
 dones. A window starting at t holds s_t..s_{t+T} (the last is the goal s_g = s_{t+T}) and
-a_t..a_{t+T-1}. Starts run over 0..N-T, so every step is covered and the terminal transition
-closes the last window; a demo shorter than T gives one window padded at the end, whose padded
-steps are masked out (repeat the last observation, zero reward, mask 0).
+a_t..a_{t+T-1}. With `pad_end` (the default, robomimic's pad_seq_length) a window starts at every
+step t = 0..N-1, and the steps past the demo's end are padded: observations repeat s_N, actions
+repeat a_{N-1}, and reward, done and mask are 0. Without it starts run over 0..N-T only; a demo
+shorter than T then gives one window, padded the same way.
 
 Batches are gathered with tensor indexing from one random draw: no per-sample Python.
 """

@@ -1,4 +1,4 @@
-"""Closed-loop evaluation, as the paper scored its models (DESIGN §8).
+"""Closed-loop evaluation, as the paper scored its models (docs/design.md, Evaluation protocol).
 
 Episode i of an evaluation uses seed `seed + i`, so every model faces the same task instances.
 Episodes run in fixed groups of `num_envs` environments stepped in lockstep (one batched policy

@@ -1,4 +1,4 @@
-"""Probe landmark codes against the dataset's ground truth (issue 4's quality measure).
+"""Probe landmark codes against the dataset's ground truth: how the landmarks' quality is measured.
 
 Targets per frame: end-effector position, object position (m), gripper opening (m). A ridge
 probe is fitted on training demos and scored on held-out demos, for the trained encoder and two

@@ -1,4 +1,4 @@
-"""The paper's Table I metrics over a set of evaluated episodes (DESIGN §8).
+"""The paper's Table I metrics over a set of evaluated episodes (docs/design.md, Evaluation protocol).
 
 success rate (%)          successful episodes / all episodes
 mean success length       steps to success, averaged over successful episodes only
