@@ -1,7 +1,8 @@
 #!/usr/bin/env python
-"""Write an experiment's report: RUN_DIR/report.md with Table I (mean ± std over seeds), the
-dataset-size study, learning curves (RUN_DIR/learning_curves.png) and, for Graph Reach, rollout
-paths over the demonstrations (RUN_DIR/graph_reach_paths.png).
+"""Write an experiment's report: RUN_DIR/report.md with Table I (mean ± std over seeds; its caption
+states the selection rule, the test seeds and the horizon), the dataset-size study, learning
+curves (RUN_DIR/learning_curves.png) and, for Graph Reach, rollout paths over the demonstrations
+(RUN_DIR/graph_reach_paths.png).
 
     python scripts/make_report.py RUN_DIR        (a directory made by scripts/run_experiment.py)
 """

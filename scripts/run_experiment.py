@@ -1,7 +1,8 @@
 #!/usr/bin/env python
-"""Run an experiment matrix end to end: algorithms x seeds x dataset subsets, each trained with
-training-time evaluations that keep the best checkpoint, which is then evaluated on the full set
-of fixed instances; then write the report.
+"""Run an experiment matrix end to end: algorithms x seeds x dataset subsets, each trained (with
+training-time evaluations when eval_every > 0), then the checkpoint its `select` rule names (final,
+or best by the training-time evaluation, whose seeds must not overlap the test's) evaluated on the
+full set of fixed instances; then write the report.
 
     python scripts/run_experiment.py --config configs/experiments/graph_reach.yaml [--out RUN_DIR]
         [--set key=value ...]        e.g. --set seeds=[0] --set final_eval.episodes=20

@@ -257,7 +257,7 @@ def test_experiment_trains_keeps_the_best_and_reports(tmp_path):
     cfg = {"name": "tiny", "dataset": str(data), "algos": ["bc"], "seeds": [0, 1], "subsets": ["train"],
            "train_overrides": ["train.max_steps=10", "train.ckpt_every=5", "train.batch_size=16", "train.log_every=5",
                                "train.precision=32-true", "algo.actor.hidden=[16]"],
-           "eval_every": 5, "train_eval": {"episodes": 2, "horizon": 30, "workers": 0},
+           "eval_every": 5, "select": "best", "train_eval": {"episodes": 2, "horizon": 30, "workers": 0},
            "final_eval": {"episodes": 3, "horizon": 30, "workers": 0}}
     (tmp_path / "exp.yaml").write_text(yaml.safe_dump(cfg))
     out = tmp_path / "run"
@@ -268,6 +268,11 @@ def test_experiment_trains_keeps_the_best_and_reports(tmp_path):
         assert (run / "eval" / "best.ckpt").exists() and (run / "eval" / "step_5.eval" / "metrics.json").exists()
         final = json.loads((run / "final" / "metrics.json").read_text())
         assert final["checkpoint"].endswith("eval/best.ckpt") and final["episodes"] == 3
+        assert final["select"] == "best" and final["checkpoint_step"] in (5, 10) and final["horizon"] == 30
+        # the selection rollouts ran on their own instances (5000 + i), the test on 1000 + i
+        assert [e["seed"] for e in final["per_episode"]] == [1000, 1001, 1002]
+        selection = json.loads((run / "eval" / "step_5.eval" / "metrics.json").read_text())
+        assert {e["seed"] for e in selection["per_episode"]} == {5000, 5001}
     mtime = (out / "train" / "bc" / "seed_0" / "final" / "metrics.json").stat().st_mtime
     assert run_experiment.main(argv) == 0  # rerun: everything finished is skipped
     assert (out / "train" / "bc" / "seed_0" / "final" / "metrics.json").stat().st_mtime == mtime
@@ -275,16 +280,57 @@ def test_experiment_trains_keeps_the_best_and_reports(tmp_path):
     assert make_report.main([str(out)]) == 0
     report = (out / "report.md").read_text()
     assert "| bc |" in report and "| 2 |" in report and "dataset (3 demos)" in report and (out / "learning_curves.png").exists()
+    assert ("tested with the best of its checkpoints saved every 5 steps, scored by a training-time evaluation on 2 episodes "
+            "(seeds 5000–5001)") in report
+    assert "Test: 3 fixed instances (seeds 1000–1002), horizon 30 steps" in report
 
 
-def _fake_run(root, subset, algo, seed, successes, lengths, curve=()):
-    """A finished run directory with hand-made episodes (and training-time scores at `curve` steps)."""
+def test_experiment_protocol_refuses_leaks_and_ambiguous_rules(tmp_path):
+    import run_experiment
+    import yaml
+
+    from iris_vision.eval.experiment import TRAIN_EVAL_SEED, load_experiment, selected_checkpoint
+
+    base = {"name": "p", "dataset": "d.hdf5", "algos": ["bc"], "seeds": [0], "subsets": ["train"], "eval_every": 5,
+            "select": "best", "train_eval": {"episodes": 10}, "final_eval": {"episodes": 50, "seed": 1000}}
+    path = tmp_path / "exp.yaml"
+    path.write_text(yaml.safe_dump(base))
+    assert load_experiment(path)["train_eval"]["seed"] == TRAIN_EVAL_SEED == 5000  # the default: far from the test's
+    # lift_lowdim's old protocol: selection on 1000-1009, inside the test's 1000-1049
+    with pytest.raises(ValueError, match=r"seeds 1000\.\.1009 \(train_eval\) overlap the test seeds 1000\.\.1049 .*seed to 1050"):
+        load_experiment(path, ["train_eval.seed=1000"])
+    with pytest.raises(ValueError, match="overlap"):
+        load_experiment(path, ["train_eval.seed=991"])  # 991..1000: one shared instance is one too many
+    assert load_experiment(path, ["train_eval.seed=990"])["train_eval"]["seed"] == 990  # 990..999: disjoint
+    assert load_experiment(path, ["train_eval.seed=1050"])["train_eval"]["seed"] == 1050
+    assert load_experiment(path, ["train_eval={episodes: 3}"])["train_eval"]["seed"] == 5000  # a whole section keeps it
+    with pytest.raises(ValueError, match="select: best picks among the training-time evaluations, but eval_every is 0"):
+        load_experiment(path, ["eval_every=0"])
+    with pytest.raises(ValueError, match="not a selection rule"):
+        load_experiment(path, ["select=last"])
+    assert load_experiment(path, ["eval_every=0", "select=final", "train_eval.seed=1000"])  # no selection: nothing leaks
+    with pytest.raises(ValueError, match="train_eval.horizon 400 differs from final_eval.horizon 500"):
+        load_experiment(path, ["train_eval={episodes: 10, horizon: 400}", "final_eval={episodes: 50, horizon: 500}"])
+    # select: best with no training-time evaluation (eval_every > max_steps) is an error, not the final checkpoint
+    with pytest.raises(FileNotFoundError, match="select: best, but this run has no training-time evaluation"):
+        selected_checkpoint(load_experiment(path), tmp_path / "run")
+    assert selected_checkpoint(load_experiment(path, ["select=final"]), tmp_path / "run") == tmp_path / "run" / "policy.ckpt"
+    # the script refuses before training anything
+    out = tmp_path / "out"
+    assert run_experiment.main(["--config", str(path), "--out", str(out), "--set", "train_eval.seed=1000", "--quiet"]) == 2
+    assert not out.exists()
+
+
+def _fake_run(root, subset, algo, seed, successes, lengths, curve=(), step=None):
+    """A finished run directory with hand-made episodes (and training-time scores at `curve` steps),
+    recording what run_one records: the rule, the tested checkpoint's step, the horizon."""
     from iris_vision.eval.evaluate import Evaluation
 
     eps = [EpisodeResult(i, 1000 + i, bool(ok), n) for i, (ok, n) in enumerate(zip(successes, lengths))]
     traces = {i: np.stack([np.linspace(0, 4, 50), 2 + 0.3 * np.sin(np.linspace(0, 3, 50) + i)], 1) for i in range(len(eps))}
     run = root / subset / algo / f"seed_{seed}"
-    write_outputs(Evaluation(summarize(eps), eps, traces, {}, "agent_pos"), run / "final")
+    info = {"select": "best", "checkpoint": str(run / "eval" / "best.ckpt"), "checkpoint_step": step, "horizon": 400}
+    write_outputs(Evaluation(summarize(eps), eps, traces, {}, "agent_pos"), run / "final", info)
     for step, sr in curve:
         (run / "eval" / f"step_{step}.eval").mkdir(parents=True)
         (run / "eval" / f"step_{step}.eval" / "metrics.json").write_text(json.dumps({"success_rate": sr}))
@@ -299,11 +345,11 @@ def test_report_on_a_synthetic_run_directory(tmp_path):
     (tmp_path / "run").mkdir()
     (tmp_path / "run" / "experiment.yaml").write_text(yaml.safe_dump(
         {"name": "synthetic", "dataset": str(data), "algos": ["iris", "bc"], "seeds": [0, 1], "subsets": ["train", "best_10"],
-         "eval_every": 10, "train_eval": {"episodes": 2}, "final_eval": {"episodes": 4}}))
+         "eval_every": 10, "select": "best", "train_eval": {"episodes": 2, "seed": 5000}, "final_eval": {"episodes": 4}}))
     root = tmp_path / "run"
-    _fake_run(root, "train", "iris", 0, [1, 1, 1, 0], [100, 200, 300, 9], curve=[(10, 25.0), (20, 75.0)])
-    _fake_run(root, "train", "iris", 1, [1, 1, 0, 0], [100, 300, 9, 9], curve=[(10, 50.0), (20, 50.0)])
-    _fake_run(root, "train", "bc", 0, [0, 0, 0, 0], [9, 9, 9, 9])
+    _fake_run(root, "train", "iris", 0, [1, 1, 1, 0], [100, 200, 300, 9], curve=[(10, 25.0), (20, 75.0)], step=20)
+    _fake_run(root, "train", "iris", 1, [1, 1, 0, 0], [100, 300, 9, 9], curve=[(10, 50.0), (20, 50.0)], step=10)
+    _fake_run(root, "train", "bc", 0, [0, 0, 0, 0], [9, 9, 9, 9], step=20)
     _fake_run(root, "best_10", "iris", 0, [1, 0, 0, 0], [50, 9, 9, 9])
     (root / "train" / "bc" / "seed_1").mkdir(parents=True)  # started, not finished
     assert make_report.main([str(root)]) == 0
@@ -316,6 +362,11 @@ def test_report_on_a_synthetic_run_directory(tmp_path):
     assert "| dataset (3 demos) | 100 | 19 ± 12 |" in report  # lengths 30, 25, 3
     assert "best 10 %" in report and "| iris | 62.5 ± 12.5 | 25.0 |" in report
     assert "Unfinished runs (not in the tables): train/bc/seed_1" in report
+    # the caption states the one selection rule, the instances it and the test used, and the horizon
+    assert ("Selection rule, the same for every row: each run is tested with the best of its checkpoints saved every 10 steps, "
+            "scored by a training-time evaluation on 2 episodes (seeds 5000–5001). Test: 4 fixed instances (seeds 1000–1003), "
+            "horizon 400 steps") in report
+    assert "Tested checkpoints (gradient step per seed): iris: 20, 10 (seeds 0, 1); bc: 20 (seed 0)." in report
     for png in ("learning_curves.png", "graph_reach_paths.png"):
         assert (root / png).stat().st_size > 10_000
     assert make_report.main([str(tmp_path / "nothing")]) == 2

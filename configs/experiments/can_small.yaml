@@ -14,5 +14,6 @@ subsets: [train]
 train_config: [configs/experiments/lift_small_train.yaml]
 train_overrides: [train.max_steps=12000, train.ckpt_every=3000]
 eval_every: 0
+select: final                         # the last checkpoint is tested (best needs eval_every > 0)
 train_eval: {}
 final_eval: {episodes: 20, num_envs: 5, workers: 2, horizon: 700, video: 2}    # ~0.4 GB per rendering env; 20: CPU time

@@ -8,6 +8,7 @@ seeds: [0, 1, 2]
 subsets: [train]                      # data.filter_key per run: train, best_10, best_50, or all
 train_config: [configs/iris/graph_reach.yaml]   # over configs/iris/base.yaml and <algo>.yaml
 train_overrides: []                   # key=value for every run, e.g. train.max_steps=4000
-eval_every: 2000                      # training-time evaluation; the best checkpoint is kept
-train_eval: {episodes: 10, num_envs: 10, workers: 0, horizon: 10000}
-final_eval: {episodes: 100, num_envs: 25, workers: 1, horizon: 10000}   # the best checkpoint, 100 fixed instances
+eval_every: 2000                      # training-time evaluation of every 2000th step's checkpoint
+select: best                          # test the best of those (the paper's rule); final: the last checkpoint
+train_eval: {episodes: 10, num_envs: 10, workers: 0, horizon: 10000}   # seeds 5000+i, disjoint from the test's
+final_eval: {episodes: 100, num_envs: 25, workers: 1, horizon: 10000}   # the best checkpoint, 100 fixed instances (seeds 1000+i)

@@ -9,6 +9,7 @@ seeds: [0]
 subsets: [train]
 train_config: [configs/experiments/lift_small_train.yaml]
 train_overrides: [train.max_steps=12000, train.ckpt_every=3000]
-eval_every: 3000                      # 10 training-time rollouts per checkpoint; the best is kept
-train_eval: {episodes: 10, num_envs: 10, workers: 1, horizon: 500}
-final_eval: {episodes: 50, num_envs: 25, workers: 2, horizon: 500, video: 0}
+eval_every: 3000                      # 10 training-time rollouts per checkpoint
+select: best                          # the best of them is tested; final: the last checkpoint
+train_eval: {episodes: 10, num_envs: 10, workers: 1, horizon: 500}   # seeds 5000-5009 (the default), not the test's
+final_eval: {episodes: 50, num_envs: 25, workers: 2, horizon: 500, video: 0}   # seeds 1000-1049

@@ -13,6 +13,7 @@ seeds: [0]
 subsets: [train]
 train_config: [configs/experiments/lift_small_train.yaml]
 train_overrides: [train.max_steps=12000, train.ckpt_every=3000]
-eval_every: 0                         # > 0: training-time evaluations (train_eval) keep the best checkpoint
+eval_every: 0                         # > 0: training-time evaluations (train_eval, seeds 5000+i) every so many steps
+select: final                         # the last checkpoint is tested; best (needs eval_every > 0): the best of those
 train_eval: {episodes: 10, num_envs: 10, workers: 2, horizon: 500}
 final_eval: {episodes: 50, num_envs: 5, workers: 2, horizon: 500, video: 2}   # ~0.4 GB per rendering env: 25 per worker OOM-killed one

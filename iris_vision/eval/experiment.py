@@ -1,11 +1,23 @@
-"""An experiment: algorithms x seeds x dataset subsets, each trained (scoring checkpoints as it goes
-and keeping the best, as the paper did) and then its best checkpoint evaluated on the full set of
-fixed instances. Rerunning the same command skips finished runs and resumes interrupted ones.
+"""An experiment: algorithms x seeds x dataset subsets, each trained (scoring periodic checkpoints as
+it goes when eval_every > 0) and then one checkpoint, chosen by the experiment's one `select` rule,
+evaluated on the full set of fixed instances. Rerunning the same command skips finished runs and
+resumes interrupted ones.
+
+Protocol (issue 12), checked by load_experiment so that every row of a table is measured alike:
+  - select: final (the default) tests each run's last checkpoint; select: best tests the best of the
+    periodic checkpoints by the training-time evaluation (train_eval), as the paper did, and so
+    needs eval_every > 0.
+  - Training-time evaluation uses its own instances, seeds TRAIN_EVAL_SEED + i unless train_eval.seed
+    says otherwise, which must not overlap the test's (final_eval, seeds 1000 + i by configs/eval.yaml):
+    a checkpoint chosen on test instances would score its own selection, not the policy.
+  - Selection and test use one horizon: explicit train_eval and final_eval horizons must agree (unset,
+    both are the task's horizon in configs/eval.yaml).
 
     RUN/experiment.yaml                            the experiment config, as run
     RUN/<subset>/<algo>/seed_<s>/                  a training run (scripts/train_iris.py's layout)
     RUN/<subset>/<algo>/seed_<s>/eval/             step_<k>.ckpt and step_<k>.eval/ (training-time scores), best.ckpt
-    RUN/<subset>/<algo>/seed_<s>/final/            metrics.json, traces.npz, videos of the best checkpoint
+    RUN/<subset>/<algo>/seed_<s>/final/            metrics.json (with select, checkpoint, checkpoint_step,
+                                                   horizon), traces.npz, videos of the selected checkpoint
 """
 
 from __future__ import annotations
@@ -20,12 +32,17 @@ import yaml
 from iris_vision.eval.evaluate import EvalConfig, checkpoint_evaluator, evaluate, load_eval_config, write_outputs
 from iris_vision.eval.metrics import one_line
 from iris_vision.eval.report import subset_dir
+from landmark.checkpoints import load_checkpoint
 from landmark.config import save_config
 
 REQUIRED = ("name", "dataset", "algos", "seeds", "subsets")
 # obs: low_dim, image or image_proprio (iris_vision.data.sequence.OBS_MODES), for training and evaluation alike
+# The one place the selection seeds' default is set: far from configs/eval.yaml's test seeds (1000 + i),
+# so no test of up to 4000 episodes reaches them.
+TRAIN_EVAL_SEED = 5000
+SELECT_RULES = ("final", "best")
 DEFAULTS = {"obs": "low_dim", "landmark_ckpt": None, "train_config": [], "train_overrides": [], "eval_every": 0,
-            "train_eval": {}, "final_eval": {}}
+            "select": "final", "train_eval": {"seed": TRAIN_EVAL_SEED}, "final_eval": {}}
 
 
 def load_experiment(path: str | os.PathLike, overrides: list[str] = ()) -> dict:
@@ -38,7 +55,58 @@ def load_experiment(path: str | os.PathLike, overrides: list[str] = ()) -> dict:
         raise KeyError(f"{path}: experiment config lacks {missing}")
     for o in overrides:
         apply_override(cfg, o)
+    # DEFAULTS hold the seed so that `train_eval.seed=...` can be overridden; this keeps it when an
+    # override replaces the whole section (`train_eval={episodes: 5}`), which would fall back to the test's 1000
+    if isinstance(cfg["train_eval"], dict):
+        cfg["train_eval"].setdefault("seed", TRAIN_EVAL_SEED)
+    check_protocol(cfg, path)
     return cfg
+
+
+def seed_range(section: dict) -> tuple[int, int]:
+    """(first seed, episodes) of an evaluation section, configs/eval.yaml filling what it leaves out."""
+    base = load_eval_config()
+    return int(section.get("seed", base.seed)), int(section.get("episodes", base.episodes))
+
+
+def check_protocol(cfg: dict, path: str | os.PathLike = "experiment") -> None:
+    """Refuse an experiment whose selection could leak into its test, or whose rule is not one of ours."""
+    select, every = cfg["select"], int(cfg["eval_every"] or 0)
+    if select not in SELECT_RULES:
+        raise ValueError(f"{path}: select: {select!r} is not a selection rule; choose one of {', '.join(SELECT_RULES)}")
+    if select == "best" and every <= 0:
+        raise ValueError(f"{path}: select: best picks among the training-time evaluations, but eval_every is {every}; "
+                         "set eval_every > 0 (e.g. train.ckpt_every), or select: final")
+    if every <= 0:
+        return  # train_eval never runs: nothing to leak, no horizon to match
+    (a, n), (b, m) = seed_range(cfg["train_eval"]), seed_range(cfg["final_eval"])
+    if a < b + m and b < a + n:
+        raise ValueError(f"{path}: training-time evaluation seeds {a}..{a + n - 1} (train_eval) overlap the test seeds "
+                         f"{b}..{b + m - 1} (final_eval), so checkpoints would be scored on test instances; "
+                         f"set train_eval.seed to {b + m} or more (default {TRAIN_EVAL_SEED}), or move final_eval.seed")
+    h1, h2 = cfg["train_eval"].get("horizon"), cfg["final_eval"].get("horizon")
+    if h1 is not None and h2 is not None and int(h1) != int(h2):
+        raise ValueError(f"{path}: train_eval.horizon {h1} differs from final_eval.horizon {h2}; a checkpoint must be "
+                         "selected under the horizon it is tested with: set both alike, or neither (the task's horizon)")
+
+
+def selected_checkpoint(cfg: dict, run_dir: Path) -> Path:
+    """The checkpoint the experiment's `select` rule tests. select: best without a best.ckpt (no
+    training-time evaluation ran, e.g. eval_every > train.max_steps) is an error, not a quiet
+    fallback to the final checkpoint, which would mix two rules in one table."""
+    if cfg["select"] == "final":
+        return run_dir / "policy.ckpt"
+    best = run_dir / "eval" / "best.ckpt"
+    if not best.exists():
+        raise FileNotFoundError(f"{best}: select: best, but this run has no training-time evaluation (eval_every "
+                                f"{cfg['eval_every']} > train.max_steps?); lower eval_every, or select: final")
+    return best
+
+
+def checkpoint_step(path: Path) -> int | None:
+    """The gradient step a Lightning checkpoint was saved at (best.ckpt is a copy of eval/step_<k>.ckpt)."""
+    step = load_checkpoint(path, "policy checkpoint").get("global_step")
+    return None if step is None else int(step)
 
 
 def _eval_config(section: dict, **fields) -> EvalConfig:
@@ -46,7 +114,7 @@ def _eval_config(section: dict, **fields) -> EvalConfig:
 
 
 def run_one(cfg: dict, subset: str | None, algo: str, seed: int, run_dir: Path, progress: bool = True) -> dict:
-    """Train one (subset, algo, seed) unless done, then evaluate its best checkpoint; returns the final metrics."""
+    """Train one (subset, algo, seed) unless done, then evaluate its selected checkpoint; returns the final metrics."""
     from iris_vision.algos.config import load_config
     from iris_vision.training.run import train
 
@@ -63,11 +131,11 @@ def run_one(cfg: dict, subset: str | None, algo: str, seed: int, run_dir: Path, 
         scorer = checkpoint_evaluator(_eval_config(cfg["train_eval"], progress=False, obs=cfg["obs"])) if cfg["eval_every"] else None
         train(train_cfg, cfg["dataset"], run_dir, obs_mode=cfg["obs"], landmark_ckpt=cfg["landmark_ckpt"], resume=resume,
               evaluate=scorer, progress=progress)
-    best = run_dir / "eval" / "best.ckpt"
-    ckpt = best if best.exists() else run_dir / "policy.ckpt"
+    ckpt = selected_checkpoint(cfg, run_dir)
     # obs: a run directory's checkpoint from another observation mode is an error, not a silently mixed table
     ev = evaluate(str(ckpt), _eval_config(cfg["final_eval"], out=str(final), progress=progress, obs=cfg["obs"]))
-    write_outputs(ev, final, {"checkpoint": str(ckpt), "algo": algo, "seed": seed, "subset": subset_dir(subset), "horizon": ev.horizon})
+    write_outputs(ev, final, {"checkpoint": str(ckpt), "select": cfg["select"], "checkpoint_step": checkpoint_step(ckpt),
+                              "algo": algo, "seed": seed, "subset": subset_dir(subset), "horizon": ev.horizon})
     print(f"{subset_dir(subset)}/{algo}/seed_{seed}: {one_line(ev.metrics)}", flush=True)
     return ev.metrics
 

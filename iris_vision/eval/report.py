@@ -4,7 +4,7 @@ and, for Graph Reach, rollout paths over the demonstrations (the paper's Fig. 4)
 Reads the run directory `scripts/run_experiment.py` writes:
 
     RUN/experiment.yaml                                 the experiment config, as run
-    RUN/<subset>/<algo>/seed_<s>/final/metrics.json     the best checkpoint on the full evaluation
+    RUN/<subset>/<algo>/seed_<s>/final/metrics.json     the selected checkpoint on the full evaluation
     RUN/<subset>/<algo>/seed_<s>/final/traces.npz       positions per step of those episodes
     RUN/<subset>/<algo>/seed_<s>/eval/step_<k>.eval/metrics.json   training-time evaluations
 """
@@ -175,10 +175,35 @@ def graph_reach_paths(runs: list[Run], dataset: str | os.PathLike, subset: str, 
     return True
 
 
+def selection_rule(cfg: dict) -> str:
+    """The experiment's checkpoint rule in words, with the instances the selection was scored on.
+    An experiment.yaml from before `select` existed used best.ckpt whenever eval_every > 0."""
+    from iris_vision.eval.experiment import seed_range
+
+    select = cfg.get("select") or ("best" if cfg.get("eval_every") else "final")
+    if select != "best":
+        return "its final checkpoint"
+    first, n = seed_range(cfg.get("train_eval") or {})
+    return (f"the best of its checkpoints saved every {cfg['eval_every']} steps, scored by a training-time evaluation on "
+            f"{n} episodes (seeds {first}–{first + n - 1})")
+
+
+def selected_steps(runs: list[Run], subset: str, algos: list[str]) -> str:
+    """Which step each seed's tested checkpoint came from, e.g. `iris: 20, 10 (seeds 0, 1)`."""
+    parts = []
+    for algo in algos:
+        done = sorted((r for r in runs if r.subset == subset and r.algo == algo and r.final), key=lambda r: r.seed)
+        if done and any(r.final.get("checkpoint_step") is not None for r in done):
+            steps = ", ".join(str(r.final.get("checkpoint_step") or "?") for r in done)
+            parts.append(f"{algo}: {steps} (seed{'s' if len(done) > 1 else ''} {', '.join(str(r.seed) for r in done)})")
+    return "; ".join(parts)
+
+
 def make_report(run_dir: str | os.PathLike) -> Path:
     """Write RUN/report.md (and the PNGs it links); returns the markdown path."""
     from iris_vision.data.files import atomic_output
     from iris_vision.envs.graph_reach import ENV_NAME
+    from iris_vision.eval.experiment import seed_range
 
     run_dir = Path(run_dir)
     cfg_path = run_dir / "experiment.yaml"
@@ -192,12 +217,17 @@ def make_report(run_dir: str | os.PathLike) -> Path:
     subsets = _ordered(runs, "subset", [subset_dir(s) for s in cfg.get("subsets", [])])
     main = next((s for s in ("train", "all") if s in subsets), subsets[0])
     dataset = cfg.get("dataset")
-    ev = cfg.get("final_eval", {})
-    chosen = (f"its best checkpoint (training-time evaluation every {cfg['eval_every']} steps on "
-              f"{cfg.get('train_eval', {}).get('episodes')} episodes), re-evaluated" if cfg.get("eval_every") else "its final checkpoint")
+    first, episodes = seed_range(cfg.get("final_eval") or {})
+    # The horizon each run recorded: the protocol is one per task, so a table that mixes horizons says so.
+    horizons = sorted({r.final["horizon"] for r in runs if r.final and r.final.get("horizon") is not None})
+    horizon = (f"horizon {horizons[0]} steps" if len(horizons) == 1 else "horizon not recorded" if not horizons else
+               f"horizons {', '.join(map(str, horizons))} steps (they differ between runs)")
+    steps = selected_steps(runs, main, algos)
     lines = [f"# {cfg.get('name', run_dir.name)}", "",
-             f"Dataset `{dataset}` ({cfg.get('obs', 'low_dim')} observations). Each run reports {chosen} on "
-             f"{ev.get('episodes')} fixed instances (seeds {ev.get('seed', 1000)}+i); mean ± std (population) over seeds. "
+             f"Dataset `{dataset}` ({cfg.get('obs', 'low_dim')} observations). Selection rule, the same for every row: "
+             f"each run is tested with {selection_rule(cfg)}. "
+             f"Test: {episodes} fixed instances (seeds {first}–{first + episodes - 1}), {horizon}; "
+             "mean ± std (population) over seeds. "
              "Task return: mean of 0.999^T / (1 − 0.999) for a success at step T, 0 for a failure.", "",
              f"## Table I ({SUBSET_NAMES.get(main, main)})", "", *table_one(runs, main, algos)]
     if dataset and Path(dataset).exists():
@@ -206,6 +236,8 @@ def make_report(run_dir: str | os.PathLike) -> Path:
         lines.append(dataset_row(dataset, None if main == "all" else main))
     else:
         is_gr = False
+    if steps:
+        lines += ["", f"Tested checkpoints (gradient step per seed): {steps}."]
     if len(subsets) > 1:
         lines += ["", "## Dataset size (success %)", "", *subset_table(runs, subsets, algos)]
     if learning_curves(runs, main, algos, run_dir / "learning_curves.png"):
