@@ -10,11 +10,11 @@ train:
   log_every: 100
   eval_every: 0           # steps between closed-loop evaluations that keep best.ckpt; 0 = off
 data:
-  obs_keys: null          # low_dim: null = the task's default keys (Graph Reach: agent_pos; robosuite: eef pose, gripper, object-state)
+  obs_keys: null          # low_dim: null = the task's default keys (Graph Reach: agent_pos; robosuite: eef pose, gripper, object-state, or `object` in robomimic's files)
   filter_key: train       # train / valid / best_10 / best_50, or null for every demo
   pad_end: true           # windows start at every step, padded past a demo's end (robomimic's pad_seq_length)
 rollout:                  # the built-in evaluator used when train.eval_every > 0
   episodes: 20
   horizon: 400
   num_envs: 10            # episodes stepped together (policy calls batched across them)
-  seed: 1000              # episode i uses seed + i
+  seed: 5000              # episode i uses seed + i; selection seeds, disjoint from the test's 1000+ (configs/eval.yaml)

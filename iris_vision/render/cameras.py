@@ -16,6 +16,7 @@ import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.spatial import ConvexHull
 
 from iris_vision.gl_backend import ensure_backend
 
@@ -33,9 +34,8 @@ class CameraPose:
     fovy: float  # vertical field of view, degrees
 
 
-# Fitted by the smallest field of view that keeps every visual geom's bounding box (the arm without
-# its pedestal, the gripper, the objects, the bins) 3 px inside a 128 px frame over every 10th state
-# of the collected demos, from 1.6 m at 30° elevation; then widened by 2° for instances no demo had.
+# fit_front_camera over every 10th state of the collected demos (scripts/camera_geometry.py --fit),
+# then widened by 2° for instances no demo had.
 FRAMED_POSES: dict[str, CameraPose] = {
     "Lift": CameraPose((1.807, 0.011, 2.402), (0.0, 1.0, 0.0, -0.5, 0.0, 0.866), 29.7),
     "PickPlaceCan": CameraPose((2.102, -0.057, 2.513), (0.0, 1.0, 0.0, -0.5, 0.0, 0.866), 32.7),
@@ -77,3 +77,48 @@ def pixels_per_cm(model: mujoco.MjModel, data: mujoco.MjData, camera: str, point
     """How far (px) 1 cm of motion of `point` along world x, y and z moves its image in a size x size frame."""
     moved = project(model, data, camera, point + 0.01 * np.eye(3), size)
     return np.linalg.norm(moved - project(model, data, camera, point, size), axis=1)
+
+
+# Bodies whose visual geoms must stay in frame: the arm (not its pedestal), the gripper, the objects, the bins.
+WORKSPACE_PREFIXES = ("robot0_", "gripper0_", "cube", "Can", "Visual", "bin")
+PEDESTAL = ("robot0_base", "robot0_link0", "robot0_fixed_base_link")
+ABOVE_TABLE = 0.75  # m: the bins' legs and the table's below it need not be seen
+
+
+def workspace_points(model: mujoco.MjModel, data: mujoco.MjData) -> np.ndarray:
+    """(N, 3) corners of the bounding boxes of the workspace's visual geoms, at the current pose."""
+    names = [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, b) for b in range(model.nbody)]
+    bodies = {b for b, n in enumerate(names) if n.startswith(WORKSPACE_PREFIXES) and n not in PEDESTAL}
+    corners = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], dtype=float)
+    points = [data.geom_xpos[g] + (model.geom_aabb[g, :3] + corners * model.geom_aabb[g, 3:]) @ data.geom_xmat[g].reshape(3, 3).T
+              for g in range(model.ngeom) if model.geom_bodyid[g] in bodies and model.geom_group[g] == 1]
+    points = np.concatenate(points)
+    return points[points[:, 2] > ABOVE_TABLE]
+
+
+def fit_front_camera(points: np.ndarray, elevation_deg: float = 30.0, distance: float = 1.6, margin_px: float = 3.0,
+                     size: int = 128) -> CameraPose:
+    """The narrowest camera in front of the robot (+x, looking down `elevation_deg`, `distance` from its aim point)
+    that keeps every point `margin_px` inside the frame: a grid search over aim points, bisection on the field of view."""
+    points = points[ConvexHull(points).vertices]  # a projection's extremes are hull vertices
+    lo, hi = points.min(0), points.max(0)
+    up = np.radians(elevation_deg)
+    best: CameraPose | None = None
+    for ax in np.linspace(lo[0] - 0.3, hi[0] + 0.3, 13):
+        for az in np.linspace(lo[2] - 0.3, hi[2] + 0.3, 13):
+            aim = np.array([ax, (lo[1] + hi[1]) / 2, az])
+            pos = aim + distance * np.array([np.cos(up), 0.0, np.sin(up)])
+            ahead = (aim - pos) / distance
+            right = np.cross(ahead, [0.0, 0.0, 1.0])
+            right /= np.linalg.norm(right)
+            rot = np.stack([right, np.cross(right, ahead), -ahead], 1)  # camera x right, y up, looking along -z
+            rel = (points - pos) @ rot
+            narrow, wide = 5.0, 90.0
+            for _ in range(30):
+                fovy = (narrow + wide) / 2
+                uv = size / 2 + (size / 2) / np.tan(np.radians(fovy) / 2) * rel[:, :2] / -rel[:, 2:]
+                inside = (uv.min() >= margin_px) and (uv.max() <= size - margin_px)
+                narrow, wide = (narrow, fovy) if inside else (fovy, wide)
+            if best is None or wide < best.fovy:
+                best = CameraPose(tuple(pos.round(3)), tuple(np.concatenate([rot[:, 0], rot[:, 1]]).round(4)), round(wide, 1))
+    return best
