@@ -76,6 +76,9 @@ def test_graph_reach_demos(graph_file):
     for d in demos:
         assert d.rewards.sum() == 1 and d.rewards[-1] == 1 and d.dones[-1] == 1
         assert ends_in_success_graph(d)
+        # robomimic's layout: next_obs[t] = obs[t+1]; the last is the final (goal) state
+        assert np.array_equal(d.next_obs["agent_pos"][:-1], d.obs["agent_pos"][1:])
+        assert np.array_equal(d.next_obs["agent_pos"][-1], d.attrs["final_state"])
         assert {"strategy", "detour_rows", "noise_scale"} <= set(d.attrs)
     # Detours cost time: demos that leave the central row are slower on average.
     central = [len(d) for d in demos if d.attrs["detour_rows"] == 0]
@@ -120,6 +123,12 @@ def assert_robosuite_demos_end_in_success(path, object_key):
             assert not fresh.is_success(), f"{name} succeeded before its last action"
             fresh.reset_to(demo.model_file, demo.attrs["final_state"])
             assert fresh.is_success(), f"{name} does not end in success when its final state is replayed"
+            # robomimic's layout: next_obs[t] = obs[t+1], the last one observed in the final state, and
+            # "object" (robomimic's name for object-state) beside robosuite's keys
+            assert set(demo.next_obs) == set(demo.obs) and np.array_equal(demo.obs["object"], demo.obs["object-state"])
+            assert all(np.array_equal(demo.next_obs[k][:-1], demo.obs[k][1:]) for k in demo.obs)
+            final = fresh.env._get_observations(force_update=True)[object_key]
+            assert np.allclose(demo.next_obs[object_key][-1], final, atol=1e-3)
         fresh.close()
 
 

@@ -1,5 +1,7 @@
 """robomimic HDF5 layout: round trip and every validation error."""
 
+import logging
+
 import h5py
 import numpy as np
 import pytest
@@ -67,8 +69,6 @@ CASES = {
     "image missing": (lambda f: f["data/demo_7/obs"].__delitem__("frontview_image"), "render_images.py", {"image_keys": ["frontview_image"]}),
     "bad env_args": (lambda f: f["data"].attrs.__setitem__("env_args", "{not json"), "env_args", {}),
     "total mismatch": (lambda f: f["data"].attrs.__setitem__("total", 3), "['total'] is 3", {}),
-    "mask names missing demo": (lambda f: (f["mask"].__delitem__("valid"), f["mask"].create_dataset("valid", data=[b"demo_99"])),
-                                "mask/valid", {}),
 }
 
 
@@ -81,6 +81,19 @@ def test_validation_errors_name_file_demo_key_and_fix(good, case):
         open_dataset(path, **kwargs)
     message = str(err.value)
     assert str(path) in message and expected in message and "fix:" in message
+
+
+def test_a_mask_naming_absent_demos_is_a_warning_naming_the_mask(good, caplog):
+    """robomimic's dataset_states_to_obs.py --n K copies every mask of the full file: the file still
+    opens, with one warning per mask however often it is opened (a split that uses the mask is
+    refused: tests/test_sequence.py)."""
+    path, _ = good
+    corrupt(path, lambda f: (f["mask"].__delitem__("valid"), f["mask"].create_dataset("valid", data=[b"demo_10", b"demo_99"])))
+    for _ in range(2):
+        with open_dataset(path) as f:
+            assert read_masks(f)["valid"] == ["demo_10", "demo_99"]
+    warnings = [r.getMessage() for r in caplog.records if r.levelno == logging.WARNING]
+    assert len(warnings) == 1 and f"{path}: 'mask/valid' names demos the file lacks (demo_99)" in warnings[0]
 
 
 def test_not_hdf5_and_truncated(tmp_path, good):

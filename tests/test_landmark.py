@@ -155,6 +155,12 @@ def test_encode_adds_landmarks_and_leaves_the_rest_byte_for_byte(trained, render
             got.pop(f"data/{name}/obs/landmarks/@attrs")
             assert codes.dtype == np.float32
             assert np.array_equal(codes, encoder(f[f"data/{name}/obs/frontview_image"][()]).numpy())
+            # next_obs/landmarks: obs's codes shifted by one (next_obs frames are obs frames shifted), the last of its own frame
+            next_codes = got.pop(f"data/{name}/next_obs/landmarks")
+            got.pop(f"data/{name}/next_obs/landmarks/@attrs")
+            assert np.array_equal(next_codes[:-1], codes[1:])
+            last = encoder(f[f"data/{name}/next_obs/frontview_image"][-1:]).numpy()
+            assert np.allclose(next_codes[-1:], last, atol=1e-6)
     attrs = got["data/@attrs"]
     assert attrs.pop("landmark_ckpt") == str(ckpt) and attrs.pop("landmark_ckpt_sha256") == sha256(ckpt)
     assert attrs.pop("landmark_camera") == "frontview"

@@ -1,5 +1,6 @@
 """scripts/render_images.py on a real 2-demo file: output, input untouched, next_obs, resume after kill -9."""
 
+import json
 import os
 import signal
 import subprocess
@@ -11,6 +12,7 @@ import numpy as np
 import pytest
 
 from conftest import ROOT, assert_same, contents
+from iris_vision.envs.robosuite_env import RobosuiteEnv
 from iris_vision.render.renderer import NOISE_THRESHOLD, RenderSpec, SceneRenderer, CorruptFrameError, frame_noise
 
 SCRIPT = str(ROOT / "scripts" / "render_images.py")
@@ -34,27 +36,34 @@ def test_output_has_upright_frames_and_everything_else(random_lift_file, rendere
 
 
 def test_next_obs_images_and_second_render_matches(random_lift_file, rendered_lift_file, tmp_path):
-    """A file with next_obs gets next_obs images: obs shifted by one, the last from playing the last action."""
+    """Our files have next_obs, so frames get next_obs images: obs shifted by one, the last rendered
+    from the demo's final_state; a file without final_state (robomimic's) gets the last action replayed."""
     import render_images
 
-    with_next = tmp_path / "with_next.hdf5"
-    with h5py.File(random_lift_file, "r") as fin, h5py.File(with_next, "w") as f:
-        for k in fin:
-            fin.copy(fin[k], f, name=k)
-        for name in ("demo_0", "demo_1"):
-            g = f[f"data/{name}"]
-            g.create_group("next_obs")
-            for key in g["obs"]:
-                g["next_obs"].create_dataset(key, data=np.roll(g["obs"][key][()], -1, axis=0))
-    out = tmp_path / "next.hdf5"
-    assert render_images.main(["--dataset", str(with_next), "--out", str(out), "--workers", "1", "--quiet"]) == 0
-    with h5py.File(out, "r") as f, h5py.File(rendered_lift_file, "r") as ref:
+    with h5py.File(rendered_lift_file, "r") as f, h5py.File(random_lift_file, "r") as src:
         obs = f["data/demo_0/obs/frontview_image"][()]
         nxt = f["data/demo_0/next_obs/frontview_image"][()]
         assert np.array_equal(nxt[:-1], obs[1:])
         assert not np.array_equal(nxt[-1], obs[-1])
-        # One worker or two, same frames.
-        assert np.array_equal(obs, ref["data/demo_0/obs/frontview_image"][()])
+        final_state, model_file = src["data/demo_0"].attrs["final_state"], src["data/demo_0"].attrs["model_file"]
+        env_args, spec = json.loads(src["data"].attrs["env_args"]), RenderSpec(**json.loads(f["data"].attrs["render_spec"]))
+    env = RobosuiteEnv(env_args, render=spec)
+    env.reset_to(model_file, final_state)
+    assert np.abs(env.render().astype(int) - nxt[-1]).mean() < 0.05  # the final state's own frame
+    env.close()
+
+    replayed = tmp_path / "no_final_state.hdf5"
+    with h5py.File(random_lift_file, "r") as fin, h5py.File(replayed, "w") as f:
+        for k in fin:
+            fin.copy(fin[k], f, name=k)
+        for name in ("demo_0", "demo_1"):
+            del f[f"data/{name}"].attrs["final_state"]
+    out = tmp_path / "next.hdf5"
+    assert render_images.main(["--dataset", str(replayed), "--out", str(out), "--workers", "1", "--quiet"]) == 0
+    with h5py.File(out, "r") as f:
+        again = f["data/demo_0/next_obs/frontview_image"][()]
+        assert np.array_equal(again[:-1], nxt[:-1])  # one worker or two, same frames
+        assert not np.array_equal(again[-1], obs[-1])  # the replayed last action moved the arm too
 
 
 def test_resume_after_kill_gives_the_same_file(random_lift_file, rendered_lift_file, tmp_path):

@@ -194,3 +194,39 @@ def test_a_static_landmark_is_not_blown_up_to_unit_variance(tmp_path):
     # low_dim runs are unchanged: per-dimension z-scores
     low = SequenceDataModule(DataConfig(path=str(path), seq_length=4, filter_key=None))
     assert torch.allclose(low.obs_stats()[1], low.seq.obs.std(0).clamp(min=1e-3))
+
+
+def test_default_keys_take_robomimic_s_name_for_the_object_state(tmp_path):
+    """Files made by robomimic's dataset_states_to_obs.py store robosuite's object-state as "object";
+    ours store both names, and train on robosuite's."""
+    from iris_vision.data.robomimic_hdf5 import Demo, write_dataset
+
+    rng = np.random.default_rng(0)
+
+    def demo(n, object_keys):
+        obs = {"robot0_eef_pos": rng.normal(size=(n, 3)), "robot0_eef_quat": rng.normal(size=(n, 4)),
+               "robot0_gripper_qpos": rng.normal(size=(n, 2)), **{k: rng.normal(size=(n, 10)) for k in object_keys}}
+        return Demo(actions=rng.uniform(-1, 1, (n, 7)), rewards=np.zeros(n), dones=np.zeros(n, np.int64), obs=obs)
+
+    lift = {"env_name": "Lift", "type": 1, "env_kwargs": {}}
+    for object_keys, expected in ((["object"], "object"), (["object", "object-state"], "object-state")):
+        path = tmp_path / f"{expected}.hdf5"
+        write_dataset(path, [demo(12, object_keys), demo(9, object_keys)], lift)
+        dm = SequenceDataModule(DataConfig(path=str(path), filter_key=None, seq_length=4))
+        assert dm.spec.keys == ["robot0_eef_pos", "robot0_eef_quat", "robot0_gripper_qpos", expected]
+        assert dm.spec.dims == [3, 4, 2, 10]
+
+
+def test_a_mask_naming_absent_demos_refuses_only_a_run_that_uses_it(lines, caplog):
+    """robomimic's dataset_states_to_obs.py --n K keeps the full file's masks: other splits still train."""
+    import h5py
+
+    with h5py.File(lines, "a") as f:
+        del f["mask/train"]
+        f["mask/train"] = np.array([b"demo_0", b"demo_1", b"demo_7"])
+    with pytest.raises(DatasetError, match=r"'mask/train': names demos the file lacks \(demo_7\)\W+fix: pick a filter key"):
+        SequenceDataModule(DataConfig(path=str(lines), filter_key="train"))
+    assert "'mask/train' names demos the file lacks (demo_7)" in caplog.text  # warned on opening, before the refusal
+    assert SequenceDataModule(DataConfig(path=str(lines), filter_key="valid", seq_length=4)).seq.names == ["demo_0"]
+    every = SequenceDataModule(DataConfig(path=str(lines), filter_key=None, seq_length=4))
+    assert every.seq.names == ["demo_0", "demo_1", "demo_2"]

@@ -11,7 +11,17 @@ from iris_vision.envs.robosuite_env import RobosuiteEnv
 
 
 def low_dim_obs(obs: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
-    return {k: np.asarray(v) for k, v in obs.items() if not k.endswith("_image")}
+    """The observations a demo stores: robosuite's low-dim keys, plus "object-state" again under
+    robomimic's name for it, "object", which robomimic's default observation keys ask for."""
+    out = {k: np.asarray(v) for k, v in obs.items() if not k.endswith("_image")}
+    if "object-state" in out:
+        out["object"] = out["object-state"].copy()
+    return out
+
+
+def stack_obs(steps: list[dict[str, np.ndarray]]) -> dict[str, np.ndarray]:
+    """Per-step observation dicts -> one (N, ...) array per key."""
+    return {k: np.stack([o[k] for o in steps]) for k in steps[0]}
 
 
 def random_demo(env: RobosuiteEnv, steps: int, seed: int, smoothing: float = 0.8) -> Demo:
@@ -35,7 +45,9 @@ def random_demo(env: RobosuiteEnv, steps: int, seed: int, smoothing: float = 0.8
         rewards=np.asarray(rewards, np.float64),
         dones=np.asarray(dones, np.int64),
         states=np.asarray(states),
-        obs={k: np.stack([o[k] for o in observations]) for k in observations[0]},
+        obs=stack_obs(observations),
+        # next_obs[t] = obs[t+1]; the last is the observation after the final action (robomimic's layout)
+        next_obs=stack_obs(observations[1:] + [obs]),
         model_file=xml,
-        attrs={"policy": "random", "seed": seed},
+        attrs={"policy": "random", "seed": seed, "final_state": env.get_state()},  # as the scripted demos keep it
     )

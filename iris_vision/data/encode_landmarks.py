@@ -45,14 +45,31 @@ def encode_dataset(encoder: torch.nn.Module, src: str | os.PathLike, out: str | 
         with h5py.File(tmp, "r+") as f:
             for name in tqdm(names, desc="encoding", unit="demo", disable=not progress):
                 g = f["data"][name]
-                for group in ("obs", "next_obs"):
-                    if group in g and image in g[group]:
-                        codes = encoder(g[group][image][()]).cpu().numpy().astype(np.float32)
-                        if LANDMARK_KEY in g[group]:
-                            del g[group][LANDMARK_KEY]
-                        g[group].create_dataset(LANDMARK_KEY, data=codes)
-                        frames += len(codes) if group == "obs" else 0
+                images = g["obs"][image][()]
+                codes = _encode(encoder, images)
+                _replace(g["obs"], codes)
+                frames += len(codes)
+                if "next_obs" in g and image in g["next_obs"]:
+                    next_images = g["next_obs"][image][()]
+                    # next_obs[t] is obs[t+1] in robomimic's layout: reuse those codes and encode only the
+                    # last frame, which halves the work and keeps next_obs/landmarks[t] == obs/landmarks[t+1].
+                    if len(next_images) == len(images) and np.array_equal(next_images[:-1], images[1:]):
+                        next_codes = np.concatenate([codes[1:], _encode(encoder, next_images[-1:])])
+                    else:
+                        next_codes = _encode(encoder, next_images)
+                    _replace(g["next_obs"], next_codes)
             f["data"].attrs["landmark_ckpt"] = str(encoder.checkpoint)
             f["data"].attrs["landmark_ckpt_sha256"] = str(encoder.sha256)
             f["data"].attrs["landmark_camera"] = encoder.camera
     return frames
+
+
+def _encode(encoder: torch.nn.Module, images: np.ndarray) -> np.ndarray:
+    return encoder(images).cpu().numpy().astype(np.float32)
+
+
+def _replace(group: h5py.Group, codes: np.ndarray) -> None:
+    """Write `codes` as group/landmarks, replacing codes an earlier encoder left there."""
+    if LANDMARK_KEY in group:
+        del group[LANDMARK_KEY]
+    group.create_dataset(LANDMARK_KEY, data=codes)

@@ -11,6 +11,7 @@
 from __future__ import annotations
 
 import json
+import logging
 import os
 import re
 from dataclasses import dataclass, field
@@ -21,6 +22,8 @@ import h5py
 import numpy as np
 
 from iris_vision.data.files import atomic_output
+
+log = logging.getLogger(__name__)
 
 
 class DatasetError(ValueError):
@@ -66,6 +69,27 @@ def read_masks(f: h5py.File) -> dict[str, list[str]]:
     if "mask" not in f:
         return {}
     return {k: [n.decode() if isinstance(n, bytes) else str(n) for n in f["mask"][k][()]] for k in f["mask"]}
+
+
+def missing_demos(f: h5py.File, members: Iterable[str]) -> list[str]:
+    """The demos of a mask's `members` that data/ lacks, in mask order."""
+    return [m for m in members if m not in f["data"]]
+
+
+def listing(names: list[str], most: int = 3) -> str:
+    """'a, b, c' or 'a, b, c and 4 more': a list of demo names short enough for a one-line message."""
+    more = len(names) - most
+    return ", ".join(names[:most]) + (f" and {more} more" if more > 0 else "")
+
+
+_warned: set[str] = set()
+
+
+def warn_once(message: str) -> None:
+    """Log a dataset warning once per process: a run opens its dataset several times."""
+    if message not in _warned:
+        _warned.add(message)
+        log.warning("warning: %s", message)
 
 
 def read_demo(f: h5py.File, name: str, load_images: bool = True) -> Demo:
@@ -145,11 +169,14 @@ def validate(
     if "total" in data.attrs and int(data.attrs["total"]) != total:
         raise DatasetError(path, f"data.attrs['total'] is {int(data.attrs['total'])} but the demos hold {total} transitions",
                            "set data.attrs['total'] to the sum of num_samples", key="data.attrs/total")
+    # A mask naming absent demos is left by robomimic's `dataset_states_to_obs.py --n K`, which copies
+    # every mask of the full file: the rest of the file is sound, so warn here and refuse only where
+    # that mask is used (sequence.split_names, for the training split).
     for key, members in read_masks(f).items():
-        missing = [m for m in members if m not in data]
+        missing = missing_demos(f, members)
         if missing:
-            raise DatasetError(path, f"filter key lists demos that do not exist: {missing[:5]}",
-                               "rebuild the mask from the demos present", key=f"mask/{key}")
+            warn_once(f"{path}: 'mask/{key}' names demos the file lacks ({listing(missing)}); training on "
+                      "that mask is refused, the rest of the file is usable")
 
 
 def _validate_demo(g, path, name, require_states, require_model, image_keys, image_size) -> int:

@@ -15,8 +15,8 @@ from __future__ import annotations
 
 import json
 import os
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import asdict, dataclass, field
-from typing import Callable, Iterator
 
 import h5py
 import lightning as L
@@ -24,11 +24,22 @@ import numpy as np
 import torch
 from torch.utils.data import DataLoader, IterableDataset
 
-from iris_vision.data.robomimic_hdf5 import DatasetError, demo_names, open_dataset, read_env_args, read_masks
+from iris_vision.data.robomimic_hdf5 import (
+    DatasetError,
+    demo_names,
+    listing,
+    missing_demos,
+    open_dataset,
+    read_env_args,
+    read_masks,
+)
 from iris_vision.envs.graph_reach import ENV_TYPE as GRAPH_REACH_TYPE
 from landmark.encoder import file_sha256
 
 ROBOSUITE_LOW_DIM_KEYS = ["robot0_eef_pos", "robot0_eef_quat", "robot0_gripper_qpos", "object-state"]
+# robomimic's robosuite wrapper stores robosuite's "object-state" as "object" (the same values), so
+# files made by its dataset_states_to_obs.py have that name: robomimic's name -> robosuite's.
+ROBOMIMIC_KEY_ALIASES = {"object": "object-state"}
 GRAPH_REACH_KEYS = ["agent_pos"]
 LANDMARK_KEY = "landmarks"
 # The robot's own state beside the landmarks, as robomimic's image policies observe it (no object
@@ -47,9 +58,16 @@ def mode_keys(mode: str) -> list[str] | None:
     return {"image": [LANDMARK_KEY], "image_proprio": [LANDMARK_KEY, *PROPRIO_KEYS]}.get(mode)
 
 
-def default_obs_keys(env_args: dict) -> list[str]:
-    """Low-dim state keys by task: the agent's position on Graph Reach; eef pose, gripper and object state on robosuite."""
-    return list(GRAPH_REACH_KEYS if env_args.get("type") == GRAPH_REACH_TYPE else ROBOSUITE_LOW_DIM_KEYS)
+def default_obs_keys(env_args: dict, stored: Iterable[str] = ()) -> list[str]:
+    """Low-dim state keys by task: the agent's position on Graph Reach; eef pose, gripper and object state on robosuite.
+    With `stored` (a demo's obs keys), a key the file holds under robomimic's name is asked for by that name."""
+    if env_args.get("type") == GRAPH_REACH_TYPE:
+        return list(GRAPH_REACH_KEYS)
+    keys, stored = list(ROBOSUITE_LOW_DIM_KEYS), set(stored)
+    for theirs, ours in ROBOMIMIC_KEY_ALIASES.items():
+        if ours not in stored and theirs in stored:
+            keys[keys.index(ours)] = theirs
+    return keys
 
 
 @dataclass
@@ -128,6 +146,12 @@ def split_names(f: h5py.File, path: str | os.PathLike, filter_key: str | None) -
     if filter_key not in masks:
         raise DatasetError(path, f"has no filter key '{filter_key}' (it has: {sorted(masks) or 'none'})",
                            "pick one of those with --filter-key, or --filter-key none for all demos", key=f"mask/{filter_key}")
+    missing = missing_demos(f, masks[filter_key])
+    if missing:  # opening the file only warned about it; the split asked for must be whole
+        raise DatasetError(path, f"names demos the file lacks ({listing(missing)})",
+                           "pick a filter key whose demos are all present with --filter-key (or none for all demos), "
+                           "or rebuild this mask: robomimic's dataset_states_to_obs.py --n K copies the full file's masks",
+                           key=f"mask/{filter_key}")
     return masks[filter_key]
 
 
@@ -287,6 +311,8 @@ class SequenceDataModule(L.LightningDataModule):
         with open_dataset(cfg.path) as f:
             env_args = read_env_args(f)
             data_attrs = dict(f["data"].attrs)
+            first = f["data"][demo_names(f)[0]]
+            stored_keys = list(first["obs"].keys()) if "obs" in first else []
         camera = image_size = ckpt = sha = render = None
         keys = mode_keys(cfg.obs_mode)  # raises for an unknown mode
         if cfg.obs_mode in IMAGE_MODES:
@@ -298,7 +324,7 @@ class SequenceDataModule(L.LightningDataModule):
                 camera = data_attrs.get("landmark_camera") or (render or {}).get("camera")
                 image_size = (render or {}).get("size")
         else:
-            keys = list(cfg.obs_keys or default_obs_keys(env_args))
+            keys = list(cfg.obs_keys or default_obs_keys(env_args, stored_keys))
         self.seq, dims, self.env_args = load_sequences(cfg.path, keys, cfg.filter_key, encoder, camera, cfg.obs_mode)
         self.spec = ObsSpec(cfg.obs_mode, keys, dims, camera, image_size, ckpt, sha, render)
         self.sampler = WindowSampler(self.seq, cfg.seq_length, cfg.pad_end)

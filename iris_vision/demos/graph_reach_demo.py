@@ -53,6 +53,8 @@ def graph_reach_demo(env: GraphReachEnv, seed: int, max_steps: int = 40000) -> D
             return Demo(
                 actions=np.asarray(actions), rewards=rewards, dones=rewards.astype(np.int64), states=np.asarray(states),
                 obs={"agent_pos": np.asarray(obs)},
+                # next_obs[t] = obs[t+1], the last from the final (goal) state: robomimic's layout
+                next_obs={"agent_pos": np.asarray(obs[1:] + [env.observation()["agent_pos"]])},
                 attrs={"strategy": "central" if detour == 0 else "detour", "detour_rows": detour,
                        "path": np.asarray(path), "noise_scale": noise, "seed": seed, "final_state": env.get_state()},
             )

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from iris_vision.data.collect_random import low_dim_obs
+from iris_vision.data.collect_random import low_dim_obs, stack_obs
 from iris_vision.data.robomimic_hdf5 import Demo
 
 
@@ -41,12 +41,14 @@ class Recorder:
 
     def demo(self, model_file: str | None, attrs: dict) -> Demo:
         """The recorded demo. Call right after `Succeeded`: robomimic's `states` are the states
-        *before* each action, so the successful state itself is kept in attrs['final_state']."""
+        *before* each action, so the successful state itself is kept in attrs['final_state'].
+        next_obs[t] is obs[t+1], and the last one is the observation of that final state, as
+        robomimic's readers expect (SequenceDataset's load_next_obs=True)."""
         n = len(self.actions)
         rewards = np.zeros(n)
         rewards[-1] = 1.0  # sparse: 1 on the success step, which is the last
         return Demo(
             actions=np.asarray(self.actions), rewards=rewards, dones=rewards.astype(np.int64),
-            states=np.asarray(self.states), obs={k: np.stack([o[k] for o in self.obs]) for k in self.obs[0]},
+            states=np.asarray(self.states), obs=stack_obs(self.obs), next_obs=stack_obs(self.obs[1:] + [self.last_obs]),
             model_file=model_file, attrs={**attrs, "final_state": self.env.get_state()},
         )

@@ -141,12 +141,13 @@ class Observer:
     image_proprio policy's proprioception) through from the step observation."""
 
     def __init__(self, policy, cfg: EvalConfig):
-        from iris_vision.data.sequence import IMAGE_MODES, LANDMARK_KEY
+        from iris_vision.data.sequence import IMAGE_MODES, LANDMARK_KEY, ROBOMIMIC_KEY_ALIASES
         from iris_vision.render.renderer import RenderSpec
 
         spec = policy.spec
         self.image = check_obs_mode(spec, cfg.obs) in IMAGE_MODES
         self.low_dim_keys = [k for k in spec.keys if not (self.image and k == LANDMARK_KEY)]
+        self.aliases = ROBOMIMIC_KEY_ALIASES  # a policy trained on robomimic's files names some keys its way
         # The landmark part of an observation vector, e.g. of IRIS's held goal (for the videos' goal marks)
         self.landmark_cols = spec.columns(LANDMARK_KEY) if self.image else None
         self.encoder = None
@@ -167,7 +168,7 @@ class Observer:
     def observe(self, envs: list, raw: list[dict]) -> tuple[dict[str, np.ndarray], np.ndarray | None]:
         """({key: (n, ...)}, frames (n, H, W, 3) or None) for these environments; the policy
         concatenates the keys in its checkpoint's order."""
-        obs = {k: np.stack([np.asarray(o[k]) for o in raw]) for k in self.low_dim_keys}
+        obs = {k: np.stack([np.asarray(o[k] if k in o else o[self.aliases.get(k, k)]) for o in raw]) for k in self.low_dim_keys}
         if not self.image:
             return obs, None
         frames = np.stack([env.render() for env in envs])

@@ -83,6 +83,7 @@ def _render_demo(name: str, out_dir: str) -> tuple[str, int, int]:
         actions = g["actions"][()]
         model_file = g.attrs.get("model_file")
         has_next = "next_obs" in g
+        final_state = g.attrs.get("final_state")
     env = _worker_env(env_args)
     before = env.rerenders
     env.reset_to(model_file, states[0])
@@ -95,9 +96,14 @@ def _render_demo(name: str, out_dir: str) -> tuple[str, int, int]:
             _worker["progress"].put(PROGRESS_EVERY)
     arrays = {"obs": frames}
     if has_next:
-        # As robomimic does: next_obs[t] is obs[t+1]; the last one comes from playing the last action.
-        env.set_state(states[-1])
-        env.step(actions[-1])
+        # next_obs[t] is obs[t+1]; the last is the state after the last action: the demo's recorded
+        # final_state (our demonstrators keep it), else, as robomimic does, the last action replayed,
+        # which only approximates it (the controller's and the integrator's history is not in `states`).
+        if final_state is not None:
+            env.set_state(final_state)
+        else:
+            env.set_state(states[-1])
+            env.step(actions[-1])
         arrays["next_obs"] = np.concatenate([frames[1:], env.render()[None]], axis=0)
     if _worker["progress"] is not None:
         _worker["progress"].put(len(states) % PROGRESS_EVERY)
