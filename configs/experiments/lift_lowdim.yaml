@@ -9,7 +9,7 @@ seeds: [0]
 subsets: [train]
 train_config: [configs/experiments/lift_small_train.yaml]
 train_overrides: [train.max_steps=12000, train.ckpt_every=3000]
-eval_every: 3000                      # 10 training-time rollouts per checkpoint
-select: best                          # the best of them is tested; final: the last checkpoint
+eval_every: 0                         # > 0: training-time evaluations (train_eval, seeds 5000+i) every so many steps
+select: final                         # the protocol's one rule for every row (docs/results.md): the last checkpoint is tested
 train_eval: {episodes: 10, num_envs: 10, workers: 1, horizon: 500}   # seeds 5000-5009 (the default), not the test's
 final_eval: {episodes: 50, num_envs: 25, workers: 2, horizon: 500, video: 0}   # seeds 1000-1049

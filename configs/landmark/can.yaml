@@ -33,7 +33,7 @@ optim:
   lr: 1.0e-3
   weight_decay: 0.0
 trainer:
-  max_steps: 1600         # not yet measured on Can; Lift needed 1600 steps (docs/results.md)
+  max_steps: 2000         # as Lift
   precision: bf16-mixed   # measured: 2.3x fp32 channels-last on this CPU (benchmarks/bench_landmark.py)
   channels_last: true
   compile: false

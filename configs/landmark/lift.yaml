@@ -20,7 +20,7 @@ loss:
   equivariance: 1.0
   separation: 0.0
   separation_std: 0.05
-  stillness: 1.0          # penalty on landmarks that barely move over a batch (parked on the static scene)
+  stillness: 0.0          # penalty on landmarks that barely move over a batch; on Lift it drew them onto the arm (docs/results.md)
   stillness_std: 0.05     # spread below which a landmark counts as parked, normalised units (~3 px of 128)
 augment:
   jitter: [0.4, 0.4, 0.4, 0.3]   # brightness, contrast, saturation, hue (Dundar et al.)
@@ -33,7 +33,7 @@ optim:
   lr: 1.0e-3
   weight_decay: 0.0
 trainer:
-  max_steps: 800
+  max_steps: 2000         # ~20 min on an idle 2-core CPU (1.7 steps/s)
   precision: bf16-mixed   # measured: 2.3x fp32 channels-last on this CPU (benchmarks/bench_landmark.py)
   channels_last: true
   compile: false
