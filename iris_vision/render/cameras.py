@@ -37,8 +37,8 @@ class CameraPose:
 # fit_front_camera over every 10th state of the collected demos (scripts/camera_geometry.py --fit),
 # then widened by 2° for instances no demo had.
 FRAMED_POSES: dict[str, CameraPose] = {
-    "Lift": CameraPose((1.807, 0.011, 2.402), (0.0, 1.0, 0.0, -0.5, 0.0, 0.866), 29.7),
-    "PickPlaceCan": CameraPose((2.102, -0.057, 2.513), (0.0, 1.0, 0.0, -0.5, 0.0, 0.866), 32.7),
+    "Lift": CameraPose((1.919, 0.001, 2.226), (0.0, 1.0, 0.0, -0.5, 0.0, 0.866), 19.0),
+    "PickPlaceCan": CameraPose((2.102, -0.057, 2.367), (0.0, 1.0, 0.0, -0.5, 0.0, 0.866), 33.6),
 }
 
 
@@ -79,16 +79,18 @@ def pixels_per_cm(model: mujoco.MjModel, data: mujoco.MjData, camera: str, point
     return np.linalg.norm(moved - project(model, data, camera, point, size), axis=1)
 
 
-# Bodies whose visual geoms must stay in frame: the arm (not its pedestal), the gripper, the objects, the bins.
-WORKSPACE_PREFIXES = ("robot0_", "gripper0_", "cube", "Can", "Visual", "bin")
-PEDESTAL = ("robot0_base", "robot0_link0", "robot0_fixed_base_link")
+# Bodies whose visual geoms must stay in frame: the gripper (wherever the arm takes it), the objects, the bins.
+# The arm's upper links are left out on purpose: framing them too put the image centre on the robot's
+# shoulder, where the landmarks start (a spatial softmax of an untrained network sits at the centre)
+# and stay, instead of on the gripper and the object (docs/results.md, Cameras).
+WORKSPACE_PREFIXES = ("gripper0_", "cube", "Can", "Visual", "bin")
 ABOVE_TABLE = 0.75  # m: the bins' legs and the table's below it need not be seen
 
 
 def workspace_points(model: mujoco.MjModel, data: mujoco.MjData) -> np.ndarray:
     """(N, 3) corners of the bounding boxes of the workspace's visual geoms, at the current pose."""
     names = [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, b) for b in range(model.nbody)]
-    bodies = {b for b, n in enumerate(names) if n.startswith(WORKSPACE_PREFIXES) and n not in PEDESTAL}
+    bodies = {b for b, n in enumerate(names) if n.startswith(WORKSPACE_PREFIXES)}
     corners = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], dtype=float)
     points = [data.geom_xpos[g] + (model.geom_aabb[g, :3] + corners * model.geom_aabb[g, 3:]) @ data.geom_xmat[g].reshape(3, 3).T
               for g in range(model.ngeom) if model.geom_bodyid[g] in bodies and model.geom_group[g] == 1]
