@@ -9,7 +9,7 @@ import numpy as np
 import torch
 from torch.utils.data import DataLoader, Dataset
 
-from landmark.frames import Frames, load_frames, split_demos
+from landmark.frames import FrameDataError, Frames, load_frames, split_demos
 
 
 class FramePairs(Dataset):
@@ -66,6 +66,12 @@ class LandmarkDataModule(L.LightningDataModule):
         train_demos, valid_demos = split_demos(h.dataset, h.train_key, h.valid_key)
         self.train = load_frames(h.dataset, train_demos, h.camera, h.image_size, h.progress)
         self.valid = load_frames(h.dataset, valid_demos, h.camera, h.image_size, h.progress)
+        # Training batches drop the last partial one: with fewer frames than a batch there is no
+        # batch at all, and the run would "finish" with the untrained encoder.
+        if len(self.train.images) < h.batch_size:
+            raise FrameDataError(h.dataset, f"the training split ({h.train_key}: {len(self.train.names)} demos) has "
+                                 f"{len(self.train.images)} frames, fewer than one batch of {h.batch_size}",
+                                 f"add demos, or lower data.batch_size to at most {len(self.train.images)}")
 
     def background(self, samples: int = 512) -> torch.Tensor:
         """(3, H, W) float median of training frames: the static scene, for motion weighting."""

@@ -70,6 +70,11 @@ class LandmarkEncoder(nn.Module):
         codes = []
         for chunk in frames.split(batch_size):
             x = chunk.to(device).permute(0, 3, 1, 2)
+            # Float frames must be in [0, 1]: floats in 0-255 would encode, without complaint, to garbage.
+            if x.dtype != torch.uint8 and float(x.max()) > 1.0:
+                raise ValueError(f"landmark encoder {self.checkpoint or ''} got float frames with values up to "
+                                 f"{float(x.max()):.0f}; it reads uint8 (0-255) or float in [0, 1]: pass the uint8 "
+                                 "frames, or divide by 255")
             x = x.float() / 255 if x.dtype == torch.uint8 else x.float()
             codes.append(self.pose(x.contiguous(memory_format=torch.channels_last)).reshape(len(x), -1))
         return torch.cat(codes).float()

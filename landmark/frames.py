@@ -21,7 +21,7 @@ class FrameDataError(ValueError):
 
     def __init__(self, path: str | os.PathLike, problem: str, fix: str, demo: str | None = None, key: str | None = None):
         where = str(path) + (f": {demo}" if demo else "") + (f": '{key}'" if key else "")
-        super().__init__(f"{where}: {problem}\n  fix: {fix}")
+        super().__init__(f"{where}: {problem}; fix: {fix}")
 
 
 def image_key(camera: str) -> str:
@@ -98,6 +98,9 @@ def load_frames(path: str | os.PathLike, demos: list[str], camera: str, image_si
     """Decode `obs/<camera>_image` of `demos` into one array; checks presence, dtype and size."""
     path = Path(path)
     key = image_key(camera)
+    if not demos:
+        raise FrameDataError(path, "a split names no demos",
+                             "give each of the training and held-out filter keys at least one demo")
     chunks, index = [], []
     with _open(path) as f:
         for i, name in enumerate(tqdm(demos, desc=f"loading {key}", unit="demo", disable=not progress)):
@@ -110,13 +113,22 @@ def load_frames(path: str | os.PathLike, demos: list[str], camera: str, image_si
                                      demo=name, key=f"obs/{key}")
             d = g["obs"][key]
             if d.dtype != np.uint8 or d.ndim != 4 or d.shape[3] != 3:
-                raise FrameDataError(path, f"is {d.dtype} {d.shape}, not uint8 (N, H, W, 3)", "store upright uint8 RGB frames",
+                # float frames would be read as [0, 1] and 0-255 ones as [0, 255]: refuse both rather than guess
+                raise FrameDataError(path, f"is {d.dtype} {d.shape}, not uint8 (N, H, W, 3)",
+                                     "store upright uint8 RGB frames (0-255), as scripts/render_images.py writes",
+                                     demo=name, key=f"obs/{key}")
+            if len(d) == 0:
+                raise FrameDataError(path, "has 0 frames", "drop this demo (and its entries in mask/*), or re-render it",
                                      demo=name, key=f"obs/{key}")
             if image_size is not None and d.shape[1:3] != (image_size, image_size):
                 raise FrameDataError(path, f"frames are {d.shape[1]}x{d.shape[2]}, the model expects {image_size}x{image_size}",
                                      f"render at --size {image_size}, or use a model trained at {d.shape[1]}",
                                      demo=name, key=f"obs/{key}")
-            chunks.append(d[()])
+            try:
+                chunks.append(d[()])
+            except OSError as e:  # a damaged compressed chunk: h5py's error names neither the demo nor the fix
+                raise FrameDataError(path, f"cannot be read ({str(e).splitlines()[0]})",
+                                     "the file is damaged: re-render it, or copy it again", demo=name, key=f"obs/{key}") from None
             index.append(np.full(len(d), i, dtype=np.int64))
     lengths = np.array([len(c) for c in chunks])
     return Frames(np.concatenate(chunks), np.concatenate(index), np.concatenate([[0], np.cumsum(lengths)[:-1]]), list(demos))

@@ -10,10 +10,10 @@ from lightning.pytorch.callbacks import ModelCheckpoint
 from lightning.pytorch.loggers import CSVLogger, TensorBoardLogger
 
 from landmark.callbacks import LandmarkPictures
-from landmark.checkpoints import WeightsOnlyCheckpointIO
-from landmark.config import save_config
+from landmark.checkpoints import CheckpointError, WeightsOnlyCheckpointIO
+from landmark.config import load_config, save_config
 from landmark.datamodule import LandmarkDataModule
-from landmark.frames import only_camera
+from landmark.frames import FrameDataError, only_camera
 from landmark.module import LandmarkModule
 
 
@@ -30,11 +30,51 @@ def build(cfg: dict, dataset: str | os.PathLike, progress: bool = True) -> tuple
     return module, dm
 
 
+# What a resumed run may change: how long it trains and where, not what it learns from or how.
+RESUMABLE_CHANGES = {"trainer": ("max_steps", "accelerator", "compile", "channels_last")}
+
+
+def run_record(cfg: dict, dataset: str | os.PathLike) -> dict:
+    """The config as saved in OUT/config.yaml: with the dataset it trains on, by absolute path and size."""
+    dataset = Path(dataset)
+    return {**cfg, "dataset": str(dataset.resolve()), "dataset_bytes": dataset.stat().st_size if dataset.exists() else None}
+
+
+def _flat(record: dict, prefix: str = "") -> dict:
+    """{"trainer": {"seed": 0}} -> {"trainer.seed": 0}, so that differences can be named key by key."""
+    out = {}
+    for k, v in record.items():
+        out.update(_flat(v, f"{prefix}{k}.") if isinstance(v, dict) else {f"{prefix}{k}": v})
+    return out
+
+
+def check_resume_matches(saved: dict, now: dict, last: Path, config: Path) -> None:
+    """A rerun resumes OUT/checkpoints/last.ckpt: refuse it when the dataset or the config differ from
+    the run's saved ones (other than RESUMABLE_CHANGES), since the result would be neither run."""
+    if Path(saved.get("dataset", "")).resolve() != Path(now["dataset"]):
+        raise CheckpointError(last, f"resuming would continue a run on another dataset ({saved.get('dataset')}, "
+                              f"now {now['dataset']})", f"pass --dataset {saved.get('dataset')} to resume it, or a new --out")
+    if saved.get("dataset_bytes") is not None and saved["dataset_bytes"] != now["dataset_bytes"]:
+        raise CheckpointError(last, f"the dataset {now['dataset']} has changed since this run began ({saved['dataset_bytes']} "
+                              f"bytes then, {now['dataset_bytes']} now)", "pass a new --out to train on the file as it is now")
+    free = {f"{section}.{k}" for section, keys in RESUMABLE_CHANGES.items() for k in keys} | {"dataset", "dataset_bytes"}
+    before, after = _flat(saved), _flat(now)
+    changed = [f"{k}: {before.get(k)!r} -> {after.get(k)!r}" for k in sorted(set(before) | set(after))
+               if k not in free and before.get(k) != after.get(k)]
+    if changed:
+        raise CheckpointError(last, f"resuming with another config than the run's ({', '.join(changed[:4])})",
+                              f"rerun with --config {config} to resume it, or pass a new --out")
+
+
 def pretrain(cfg: dict, dataset: str | os.PathLike, out: str | os.PathLike, progress: bool = True) -> Path:
     """Train (resuming from OUT/checkpoints/last.ckpt when present) and write OUT/landmarks.ckpt."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    save_config({**cfg, "dataset": str(dataset)}, out / "config.yaml")
+    last = out / "checkpoints" / "last.ckpt"
+    record = run_record(cfg, dataset)
+    if last.exists() and (out / "config.yaml").exists():
+        check_resume_matches(load_config(out / "config.yaml"), record, last, out / "config.yaml")
+    save_config(record, out / "config.yaml")
     t = cfg["trainer"]
     L.seed_everything(t["seed"], workers=True, verbose=False)
     module, dm = build(cfg, dataset, progress)
@@ -48,11 +88,19 @@ def pretrain(cfg: dict, dataset: str | os.PathLike, out: str | os.PathLike, prog
         enable_progress_bar=progress, log_every_n_steps=min(50, t["val_every_steps"]), default_root_dir=out,
         enable_model_summary=progress, plugins=[WeightsOnlyCheckpointIO("landmark resume checkpoint")],
     )
-    last = out / "checkpoints" / "last.ckpt"
     # Resuming reads last.ckpt weights-only (the plugin above), so a tampered file cannot run code.
     trainer.fit(module, datamodule=dm, ckpt_path=last if last.exists() else None, weights_only=True)
+    if trainer.global_step < t["max_steps"]:  # no batches: the encoder is as initialised, which is no result
+        raise FrameDataError(dataset, f"training stopped after {trainer.global_step} of {t['max_steps']} steps",
+                             "give the training split more frames than data.batch_size")
     final = out / "landmarks.ckpt"
-    trainer.save_checkpoint(str(final) + ".tmp")
-    os.replace(str(final) + ".tmp", final)
+    tmp = Path(str(final) + ".tmp")
+    try:
+        trainer.save_checkpoint(tmp)
+        os.replace(tmp, final)
+    except (OSError, RuntimeError) as e:  # a full or read-only disk: no half-written file left behind
+        tmp.unlink(missing_ok=True)
+        raise CheckpointError(final, f"could not be written ({type(e).__name__}: {str(e).splitlines()[0][:120]})",
+                              "free disk space or raise the file-size limit (ulimit -f), then rerun to resume") from None
     return final
 

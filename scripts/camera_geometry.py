@@ -6,7 +6,8 @@
 Over every `--every`-th state of every demo: the smallest distance (px) from the frame's edge of the
 workspace's visual geoms (arm without pedestal, gripper, objects, bins) and the px that 1 cm of motion
 along world x (depth), y and z moves the end effector's image, at its mean position. --fit also prints
-the narrowest 30°-elevation front camera that keeps everything 3 px inside (how frontview_framed was made).
+the narrowest front camera looking down 30° at the mean end-effector position from 1.6 m that keeps
+everything 3 px inside (how frontview_framed was made).
 """
 
 from __future__ import annotations
@@ -57,7 +58,7 @@ def main(argv: list[str] | None = None) -> int:
           f"({'inside' if margin >= 0 else 'CUT OFF'}); px per cm at the mean end effector x/y/z "
           + "/".join(f"{v:.2f}" for v in ppc))
     if args.fit:
-        print(f"fitted: {fit_front_camera(points, size=args.size)}")
+        print(f"fitted: {fit_front_camera(points, np.mean(eef, 0), size=args.size)}")
     return 0
 
 

@@ -33,10 +33,17 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", required=True)
     args = p.parse_args(argv)
 
+    from iris_vision.cli import below_minimum
+
+    bad = below_minimum(args, num_demos=1, steps=1)
+    if bad:
+        print(f"error: {bad}", file=sys.stderr)
+        return 2
+
     from iris_vision.data.collect import CollectSpec, collect
 
     spec = CollectSpec(task=args.task, policy=args.policy, robot=args.robot, seed=args.seed, random_steps=args.steps)
-    num = args.num_demos or DEFAULT_DEMOS[args.task]
+    num = DEFAULT_DEMOS[args.task] if args.num_demos is None else args.num_demos
     try:
         report = collect(spec, num, args.out, workers=args.workers, progress=not args.quiet)
     except (ValueError, RuntimeError) as e:

@@ -48,9 +48,16 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     os.environ.setdefault("OMP_NUM_THREADS", "1")
 
+    from iris_vision.cli import below_minimum
+
+    bad = below_minimum(args, episodes=1, horizon=1, workers=0, video=0)
+    if bad:
+        print(f"error: {bad}", file=sys.stderr)
+        return 2
+
     import yaml
 
-    from iris_vision.data.files import atomic_output
+    from iris_vision.data.files import atomic_output, check_new_output
     from iris_vision.data.robomimic_hdf5 import DatasetError
     from iris_vision.eval.evaluate import HORIZONS_FILE, EvaluationError, evaluate, load_eval_config, write_outputs
     from iris_vision.eval.metrics import length_text, one_line
@@ -63,6 +70,7 @@ def main(argv: list[str] | None = None) -> int:
             cfg = load_eval_config(args.config or HORIZONS_FILE, args.overrides, episodes=args.episodes, horizon=args.horizon,
                                    workers=args.workers, seed=args.seed, video=args.video, backend=args.backend, obs=args.obs,
                                    out=str(out), progress=False if args.quiet else None)
+            check_new_output(out, inputs=[ckpt], directory=True)  # --out a file, the checkpoint say: refused before the rollouts
             with atomic_output(out / "eval_config.yaml") as tmp:
                 tmp.write_text(yaml.safe_dump({"checkpoint": str(ckpt), **asdict(cfg)}, sort_keys=False))
             ev = evaluate(str(ckpt), cfg)

@@ -30,9 +30,21 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--quiet", action="store_true")
     args = p.parse_args(argv)
 
+    from iris_vision.cli import below_minimum
+
+    bad = below_minimum(args, max_steps=1)
+    if bad:
+        print(f"error: {bad}", file=sys.stderr)
+        return 2
+
+    # iris_vision for what landmark/ must not know (robots, renders): the output's lock, and the
+    # frames' orientation against a render of the dataset's own first state.
+    from iris_vision.data.files import check_new_output, output_lock
+    from iris_vision.data.robomimic_hdf5 import DatasetError
+    from iris_vision.envs.checks import check_frames_upright
     from landmark.checkpoints import CheckpointError
     from landmark.config import apply_overrides, load_config
-    from landmark.frames import FrameDataError
+    from landmark.frames import FrameDataError, only_camera
     from landmark.train import pretrain
 
     overrides = args.overrides + ([f"trainer.max_steps={args.max_steps}"] if args.max_steps is not None else [])
@@ -43,8 +55,12 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     out = Path(args.out or ROOT / "runs" / "landmarks" / Path(args.dataset).stem)
     try:
-        final = pretrain(cfg, args.dataset, out, progress=not args.quiet)
-    except (FrameDataError, CheckpointError) as e:  # CheckpointError: an unreadable checkpoints/last.ckpt
+        check_new_output(out, inputs=[args.dataset], directory=True)
+        with output_lock(out):
+            check_frames_upright(args.dataset, cfg["data"]["camera"] or only_camera(args.dataset))
+            final = pretrain(cfg, args.dataset, out, progress=not args.quiet)
+    # CheckpointError: an unreadable checkpoints/last.ckpt, or a resume with another dataset or config
+    except (DatasetError, FrameDataError, CheckpointError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
     print(f"wrote {final}; pictures in {out}/landmarks.png and {out}/pictures/")

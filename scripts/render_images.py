@@ -31,6 +31,13 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     args = p.parse_args(argv)
 
+    from iris_vision.cli import below_minimum
+
+    bad = below_minimum(args, size=1, workers=1)
+    if bad:
+        print(f"error: {bad}", file=sys.stderr)
+        return 2
+
     from iris_vision.gl_backend import RenderBackendError, select_backend
 
     try:
@@ -61,7 +68,7 @@ def main(argv: list[str] | None = None) -> int:
                       max_error_mm=args.max_error_mm)
     try:
         report = render_dataset(args.dataset, args.out, spec, workers=args.workers, backend=backend, progress=not args.quiet)
-    except DatasetError as e:
+    except (DatasetError, ValueError) as e:  # ValueError: e.g. a camera the model lacks
         print(f"error: {e}", file=sys.stderr)
         return 2
     print(

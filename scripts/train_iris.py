@@ -47,6 +47,13 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     os.environ.setdefault("OMP_NUM_THREADS", "1")
 
+    from iris_vision.cli import below_minimum
+
+    bad = below_minimum(args, max_steps=1)
+    if bad:
+        print(f"error: {bad}", file=sys.stderr)
+        return 2
+
     import yaml
 
     from iris_vision.algos.config import apply_override, load_config

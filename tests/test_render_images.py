@@ -86,11 +86,11 @@ def test_resume_after_kill_gives_the_same_file(random_lift_file, rendered_lift_f
     assert_same(contents(out), contents(rendered_lift_file))
 
 
-def test_refuses_to_overwrite_input(random_lift_file):
+def test_refuses_to_overwrite_input(random_lift_file, capsys):
     import render_images
 
-    with pytest.raises(ValueError, match="never modified in place"):
-        render_images.main(["--dataset", str(random_lift_file), "--out", str(random_lift_file), "--quiet"])
+    assert render_images.main(["--dataset", str(random_lift_file), "--out", str(random_lift_file), "--quiet"]) == 2
+    assert "never modified in place" in capsys.readouterr().err
 
 
 def test_bad_input_is_a_clear_error(tmp_path, capsys):

@@ -81,7 +81,7 @@ def test_next_obs_supplies_the_final_state(tmp_path):
 def test_filter_keys_and_clear_errors(lines):
     dm = SequenceDataModule(DataConfig(path=str(lines), seq_length=4, filter_key="valid"))
     assert dm.seq.names == ["demo_0"]
-    with pytest.raises(DatasetError, match=r"mask/best_10.*\n  fix: pick one"):
+    with pytest.raises(DatasetError, match=r"mask/best_10.*; fix: pick one"):
         SequenceDataModule(DataConfig(path=str(lines), filter_key="best_10"))
     with pytest.raises(DatasetError, match=r"demo_0: 'obs/cube_pos'.*has no observation"):
         SequenceDataModule(DataConfig(path=str(lines), obs_keys=["cube_pos"]))
@@ -159,7 +159,7 @@ def test_observation_mode_sets_the_keys_and_input_width(tmp_path):
 
 def test_image_proprio_without_proprio_keys_is_a_clear_error(tmp_path):
     path = _robot_file(tmp_path / "frames_only.hdf5", proprio=False)
-    with pytest.raises(DatasetError, match=r"'obs/robot0_eef_pos'.*has no observation.*\n  fix: --obs image_proprio needs"):
+    with pytest.raises(DatasetError, match=r"'obs/robot0_eef_pos'.*has no observation.*; fix: --obs image_proprio needs"):
         SequenceDataModule(DataConfig(path=str(path), obs_mode="image_proprio"))
     SequenceDataModule(DataConfig(path=str(path), obs_mode="image"))  # landmarks alone are enough for image
 

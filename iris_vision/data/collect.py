@@ -17,9 +17,9 @@ from pathlib import Path
 
 import h5py
 
-from iris_vision.data.files import atomic_output
+from iris_vision.data.files import atomic_output, check_new_output, output_lock
 from iris_vision.data.masks import make_masks
-from iris_vision.data.robomimic_hdf5 import Demo, read_demo, write_demo, write_masks
+from iris_vision.data.robomimic_hdf5 import DatasetError, Demo, read_demo, write_demo, write_masks
 
 TASKS = ("lift", "can", "graph_reach")
 POLICIES = ("scripted", "random")
@@ -104,13 +104,12 @@ def _attempt(k: int, parts: str) -> tuple[int, int]:
     spec = _worker["spec"]
     demo = run_attempt(spec, _env(spec), k)
     final = Path(parts) / f"attempt_{k:07d}.h5"
-    tmp = final.with_name(f"{final.name}.{os.getpid()}.tmp")
-    with h5py.File(tmp, "w") as f:
+    # The pid in the temporary name: a replacement worker redoing this attempt never shares a file with this one.
+    with atomic_output(final, partial=final.with_name(f"{final.name}.{os.getpid()}.tmp")) as tmp, h5py.File(tmp, "w") as f:
         data = f.create_group("data")
         data.attrs["kept"] = demo is not None
         if demo is not None:
             write_demo(data, "demo", demo)
-    os.replace(tmp, final)
     return k, 0 if demo is None else len(demo)
 
 
@@ -128,20 +127,34 @@ def _done_attempts(parts: Path) -> dict[int, int]:
 # ------------------------------------------------------------------------------------------------
 def collect(spec: CollectSpec, num_demos: int, out: str | os.PathLike, workers: int = 1, progress: bool = True,
             max_attempts_per_demo: int = 5) -> CollectReport:
-    from tqdm import tqdm
-
+    """Collect into `out`, which must not exist yet; OUT.lock is held meanwhile, so a second run with
+    the same --out stops at once."""
     if spec.task not in TASKS or spec.policy not in POLICIES:
         raise ValueError(f"task must be one of {TASKS} and policy one of {POLICIES}")
     if spec.policy == "random" and spec.task == "graph_reach":
         raise ValueError("--policy random is for the robosuite tasks; Graph Reach has its scripted demonstrator")
-    out = Path(out)
+    if num_demos < 1 or spec.random_steps < 1:
+        raise ValueError(f"{num_demos} demos of {spec.random_steps} steps asked for; fix: ask for at least 1 demo "
+                         "(--num-demos) of at least 1 step (--steps)")
+    out = check_new_output(out)
+    with output_lock(out):
+        return _collect(spec, num_demos, out, workers, progress, max_attempts_per_demo)
+
+
+def _collect(spec: CollectSpec, num_demos: int, out: Path, workers: int, progress: bool,
+             max_attempts_per_demo: int) -> CollectReport:
+    from tqdm import tqdm
+
     parts = out.with_name(out.name + ".parts")
-    parts.mkdir(parents=True, exist_ok=True)
     manifest = parts / "manifest.json"
-    settings = {"spec": spec.__dict__, "num_demos": num_demos}
-    if manifest.exists() and json.loads(manifest.read_text()) != settings:
-        raise RuntimeError(f"{parts} holds an earlier run with other settings ({manifest.read_text()}); "
-                           f"rerun with those settings to resume, or delete {parts}")
+    # Attempt k depends on the spec and k alone: a rerun asking for another number of demos reuses them.
+    settings = {"spec": spec.__dict__}
+    if manifest.exists() and json.loads(manifest.read_text()).get("spec") != settings["spec"]:
+        if list(parts.glob("attempt_*.h5")):
+            raise DatasetError(parts, f"holds attempts of an earlier run with other settings ({manifest.read_text()})",
+                               f"rerun with those settings to resume it, or delete {parts} to start over")
+        shutil.rmtree(parts)  # that run ended before finishing an attempt (a bad setting, say): nothing to keep
+    parts.mkdir(parents=True, exist_ok=True)
     manifest.write_text(json.dumps(settings, sort_keys=True))
 
     done = _done_attempts(parts)
@@ -195,7 +208,8 @@ def _attempt_star(args: tuple[int, str]) -> tuple[int, int]:
 
 def _assemble(out: Path, parts: Path, kept: list[int], spec: CollectSpec, attempted: int) -> None:
     lengths = []
-    with atomic_output(out) as tmp, h5py.File(tmp, "w") as f:
+    room = sum((parts / f"attempt_{k:07d}.h5").stat().st_size for k in kept) + (1 << 20)  # the demos, plus HDF5's metadata
+    with atomic_output(out, size=room) as tmp, h5py.File(tmp, "w") as f:
         data = f.create_group("data")
         for i, k in enumerate(kept):
             with h5py.File(parts / f"attempt_{k:07d}.h5", "r") as part:

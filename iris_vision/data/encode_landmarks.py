@@ -11,8 +11,9 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from iris_vision.data.files import atomic_output
+from iris_vision.data.files import atomic_output, check_new_output, output_lock
 from iris_vision.data.robomimic_hdf5 import DatasetError, demo_names, open_dataset
+from iris_vision.envs.checks import check_frames_upright
 
 LANDMARK_KEY = "landmarks"
 
@@ -23,9 +24,12 @@ def encode_dataset(encoder: torch.nn.Module, src: str | os.PathLike, out: str | 
     The encoder must have `camera`, `image_size`, `checkpoint` and `sha256` (a LandmarkEncoder);
     its checkpoint path and hash are recorded in data.attrs['landmark_ckpt'] / ['landmark_ckpt_sha256'].
     """
-    src, out = Path(src), Path(out)
-    if src.resolve() == out.resolve():
-        raise DatasetError(src, "is both input and output", "pass a new --out; the input is never modified in place")
+    src, out = Path(src), check_new_output(out, inputs=[src])
+    with output_lock(out):
+        return _encode_dataset(encoder, src, out, progress)
+
+
+def _encode_dataset(encoder: torch.nn.Module, src: Path, out: Path, progress: bool) -> int:
     image = f"{encoder.camera}_image"
     with open_dataset(src) as f:
         names = demo_names(f)
@@ -39,8 +43,17 @@ def encode_dataset(encoder: torch.nn.Module, src: str | os.PathLike, out: str | 
             if shape != (encoder.image_size, encoder.image_size, 3):
                 raise DatasetError(src, f"frames are {shape}, the landmark checkpoint expects ({encoder.image_size}, {encoder.image_size}, 3)",
                                    f"render at --size {encoder.image_size}, or train landmarks at this size", demo=name, key=f"obs/{image}")
+            # The encoder reads float frames as [0, 1]: floats in 0-255 would encode to garbage codes.
+            if g["obs"][image].dtype != np.uint8:
+                raise DatasetError(src, f"frames are {g['obs'][image].dtype}, not uint8 (0-255)",
+                                   "store frames as uint8, as scripts/render_images.py writes them",
+                                   demo=name, key=f"obs/{image}")
+        steps = sum(len(f["data"][name]["obs"][image]) for name in names)
+    check_frames_upright(src, encoder.camera)
     frames = 0
-    with atomic_output(out) as tmp:
+    # The copy, and float32 codes for obs and next_obs, plus HDF5's own metadata.
+    room = src.stat().st_size + 2 * steps * 4 * int(getattr(encoder, "code_dim", 64)) + (1 << 20)
+    with atomic_output(out, size=room) as tmp:
         shutil.copyfile(src, tmp)
         with h5py.File(tmp, "r+") as f:
             for name in tqdm(names, desc="encoding", unit="demo", disable=not progress):

@@ -27,11 +27,22 @@ log = logging.getLogger(__name__)
 
 
 class DatasetError(ValueError):
-    """A dataset problem, phrased as: where (file, demo, key), what, and how to fix it."""
+    """A problem with an input or output file, on one line: where (file, demo, key), what, and how to fix it."""
 
     def __init__(self, path: str | os.PathLike, problem: str, fix: str, demo: str | None = None, key: str | None = None):
         where = str(path) + (f": {demo}" if demo else "") + (f": '{key}'" if key else "")
-        super().__init__(f"{where}: {problem}\n  fix: {fix}")
+        super().__init__(f"{where}: {problem}; fix: {fix}")
+
+    def __reduce__(self):
+        # Raised in a worker process, it travels to the parent as a pickle; rebuilt from its message,
+        # since the default (calling __init__ with the message alone) would fail there.
+        return _dataset_error_from_message, (str(self),)
+
+
+def _dataset_error_from_message(message: str) -> DatasetError:
+    error = DatasetError.__new__(DatasetError)
+    ValueError.__init__(error, message)
+    return error
 
 
 @dataclass
@@ -164,8 +175,15 @@ def validate(
     # Only MuJoCo scenes need a model to replay states in (Graph Reach's state is the agent's position).
     require_model = require_states and env_args.get("type", 1) == 1
     total = 0
+    action_shape = None
     for name in names:
         total += _validate_demo(data[name], path, name, require_states, require_model, image_keys, image_size)
+        # One action width for the whole file: a policy has one output, an environment one action space.
+        shape = data[name]["actions"].shape[1:]
+        if action_shape is not None and shape != action_shape:
+            raise DatasetError(path, f"actions are {shape}-shaped per step, earlier demos' {action_shape}",
+                               "every demo of a file must act in the same action space", demo=name, key="actions")
+        action_shape = shape
     if "total" in data.attrs and int(data.attrs["total"]) != total:
         raise DatasetError(path, f"data.attrs['total'] is {int(data.attrs['total'])} but the demos hold {total} transitions",
                            "set data.attrs['total'] to the sum of num_samples", key="data.attrs/total")
@@ -185,6 +203,9 @@ def _validate_demo(g, path, name, require_states, require_model, image_keys, ima
     if "actions" not in g:
         raise DatasetError(path, "has no 'actions'", "every demo needs an (N, A) actions dataset", demo=name, key="actions")
     n = len(g["actions"])
+    if n == 0:  # no step to learn from or render; and every reader indexes a demo's last step
+        raise DatasetError(path, "has 0 steps", "drop this demo (and its entries in mask/*), or re-collect it",
+                           demo=name, key="actions")
     lengths = {"actions": n}
     for key in ("states", "rewards", "dones"):
         if key in g:
@@ -208,11 +229,12 @@ def _validate_demo(g, path, name, require_states, require_model, image_keys, ima
         if require_model and "model_file" not in g.attrs:
             raise DatasetError(path, "has no attrs['model_file'] (the MJCF XML the states belong to)",
                                "store env.sim.model.get_xml() per demo when collecting", demo=name, key="attrs/model_file")
-    for key in ["actions", "states"] + [f"{s}/{k}" for s in ("obs", "next_obs") if s in g for k in g[s]]:
+    # Every float array a stage may use: NaN or inf in any of them trains to NaN weights without an error.
+    for key in ["actions", "rewards", "dones", "states"] + [f"{s}/{k}" for s in ("obs", "next_obs") if s in g for k in g[s]]:
         if key not in g:
             continue
         ds = g[key]
-        if ds.dtype.kind == "f":
+        if ds.dtype.kind == "f" and ds.ndim < 4:  # 4-D floats are images, refused below and by the frame readers
             values = ds[()]
             if not np.isfinite(values).all():
                 bad_row = int(np.argwhere(~np.isfinite(values.reshape(len(values), -1)))[0, 0])

@@ -327,6 +327,14 @@ class SequenceDataModule(L.LightningDataModule):
             keys = list(cfg.obs_keys or default_obs_keys(env_args, stored_keys))
         self.seq, dims, self.env_args = load_sequences(cfg.path, keys, cfg.filter_key, encoder, camera, cfg.obs_mode)
         self.spec = ObsSpec(cfg.obs_mode, keys, dims, camera, image_size, ckpt, sha, render)
+        # A demo shorter than T is padded (robomimic's pad_seq_length), but with every demo shorter no
+        # window holds T real steps: no goal T steps ahead, no T-step return, and yet training would run.
+        longest = int(self.seq.lengths.max())
+        if longest < cfg.seq_length:
+            raise DatasetError(cfg.path, f"every demo of the split is shorter than the window T={cfg.seq_length} "
+                               f"(the longest has {longest} steps)",
+                               f"train on longer demos, or lower algo.horizon (and algo.critic.n_step) to at most {longest}",
+                               key=f"mask/{cfg.filter_key}" if cfg.filter_key else None)
         self.sampler = WindowSampler(self.seq, cfg.seq_length, cfg.pad_end)
 
     def _pool_landmarks(self, std: torch.Tensor) -> torch.Tensor:

@@ -177,13 +177,22 @@ class RobosuiteEnv:
     def reset_to(self, model_file: str | None, state: np.ndarray) -> None:
         """Load a stored model (if given and different from the loaded one) and set a stored state."""
         if model_file is not None:
-            xml = self.env.edit_model_xml(model_file)
-            if xml != self._loaded_xml:  # reloading costs ~1 s; consecutive demos often share a model
-                self.env.reset_from_xml_string(xml)
-                self.env.sim.reset()
-                self._loaded_xml = xml
-                self._xml = self.env.sim.model.get_xml()
+            self.load_model(model_file)
         self.set_state(state)
+
+    def load_model(self, model_file: str) -> None:
+        """Load a stored model (MJCF XML), unless it is the one loaded."""
+        xml = self.env.edit_model_xml(model_file)
+        if xml != self._loaded_xml:  # reloading costs ~1 s; consecutive demos often share a model
+            self.env.reset_from_xml_string(xml)
+            self.env.sim.reset()
+            self._loaded_xml = xml
+            self._xml = self.env.sim.model.get_xml()
+
+    @property
+    def state_dim(self) -> int:
+        """Width of a flattened state of the loaded model: [time, qpos, qvel]."""
+        return len(self.get_state())
 
     # --- frames -----------------------------------------------------------------------------
     def render(self) -> np.ndarray:

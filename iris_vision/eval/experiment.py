@@ -60,7 +60,24 @@ def load_experiment(path: str | os.PathLike, overrides: list[str] = ()) -> dict:
     if isinstance(cfg["train_eval"], dict):
         cfg["train_eval"].setdefault("seed", TRAIN_EVAL_SEED)
     check_protocol(cfg, path)
+    check_runs(cfg, path)
     return cfg
+
+
+def check_runs(cfg: dict, path: str | os.PathLike = "experiment") -> None:
+    """Refuse an algorithm or observation mode nobody knows now, not when its turn comes in the
+    matrix, hours of earlier runs later."""
+    from iris_vision.algos import ALGOS
+    from iris_vision.data.sequence import OBS_MODES
+
+    algos = cfg["algos"]
+    if not isinstance(algos, list):  # `algos: iris` would run one algorithm per letter
+        raise ValueError(f"{path}: 'algos': {algos!r} is not a list; fix: write algos: [{algos}]")
+    unknown = [a for a in algos if a not in ALGOS]
+    if unknown:
+        raise ValueError(f"{path}: 'algos': unknown algorithm {unknown[0]!r}; fix: choose among {', '.join(sorted(ALGOS))}")
+    if cfg["obs"] not in OBS_MODES:
+        raise ValueError(f"{path}: 'obs': unknown observation mode {cfg['obs']!r}; fix: choose one of {', '.join(OBS_MODES)}")
 
 
 def seed_range(section: dict) -> tuple[int, int]:

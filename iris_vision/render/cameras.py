@@ -34,11 +34,13 @@ class CameraPose:
     fovy: float  # vertical field of view, degrees
 
 
-# fit_front_camera over every 10th state of the collected demos (scripts/camera_geometry.py --fit),
-# then widened by 2° for instances no demo had.
+# fit_front_camera over every 10th state of the collected demos, aimed at their mean end-effector
+# position (scripts/camera_geometry.py --fit), then widened by 2° for instances no demo had. The aim
+# matters to the landmarks: an untrained network's spatial softmax sits at the image centre, and the
+# landmarks lock onto what moves near where they start (docs/results.md, Cameras).
 FRAMED_POSES: dict[str, CameraPose] = {
-    "Lift": CameraPose((1.919, 0.001, 2.226), (0.0, 1.0, 0.0, -0.5, 0.0, 0.866), 19.0),
-    "PickPlaceCan": CameraPose((2.102, -0.057, 2.367), (0.0, 1.0, 0.0, -0.5, 0.0, 0.866), 33.6),
+    "Lift": CameraPose((1.371, 0.002, 1.722), (0.0, 1.0, 0.0, -0.5, 0.0, 0.866), 27.2),
+    "PickPlaceCan": CameraPose((1.514, -0.127, 1.751), (0.0, 1.0, 0.0, -0.5, 0.0, 0.866), 53.0),
 }
 
 
@@ -80,9 +82,7 @@ def pixels_per_cm(model: mujoco.MjModel, data: mujoco.MjData, camera: str, point
 
 
 # Bodies whose visual geoms must stay in frame: the gripper (wherever the arm takes it), the objects, the bins.
-# The arm's upper links are left out on purpose: framing them too put the image centre on the robot's
-# shoulder, where the landmarks start (a spatial softmax of an untrained network sits at the centre)
-# and stay, instead of on the gripper and the object (docs/results.md, Cameras).
+# The arm's upper links are left out: the gripper is what control needs, and framing the whole arm widens the view.
 WORKSPACE_PREFIXES = ("gripper0_", "cube", "Can", "Visual", "bin")
 ABOVE_TABLE = 0.75  # m: the bins' legs and the table's below it need not be seen
 
@@ -98,29 +98,22 @@ def workspace_points(model: mujoco.MjModel, data: mujoco.MjData) -> np.ndarray:
     return points[points[:, 2] > ABOVE_TABLE]
 
 
-def fit_front_camera(points: np.ndarray, elevation_deg: float = 30.0, distance: float = 1.6, margin_px: float = 3.0,
-                     size: int = 128) -> CameraPose:
-    """The narrowest camera in front of the robot (+x, looking down `elevation_deg`, `distance` from its aim point)
-    that keeps every point `margin_px` inside the frame: a grid search over aim points, bisection on the field of view."""
+def fit_front_camera(points: np.ndarray, aim: np.ndarray, elevation_deg: float = 30.0, distance: float = 1.6,
+                     margin_px: float = 3.0, size: int = 128) -> CameraPose:
+    """The narrowest camera in front of the robot (+x), `distance` from `aim` and looking down `elevation_deg` at it,
+    that keeps every point `margin_px` inside the frame (bisection on the vertical field of view)."""
     points = points[ConvexHull(points).vertices]  # a projection's extremes are hull vertices
-    lo, hi = points.min(0), points.max(0)
     up = np.radians(elevation_deg)
-    best: CameraPose | None = None
-    for ax in np.linspace(lo[0] - 0.3, hi[0] + 0.3, 13):
-        for az in np.linspace(lo[2] - 0.3, hi[2] + 0.3, 13):
-            aim = np.array([ax, (lo[1] + hi[1]) / 2, az])
-            pos = aim + distance * np.array([np.cos(up), 0.0, np.sin(up)])
-            ahead = (aim - pos) / distance
-            right = np.cross(ahead, [0.0, 0.0, 1.0])
-            right /= np.linalg.norm(right)
-            rot = np.stack([right, np.cross(right, ahead), -ahead], 1)  # camera x right, y up, looking along -z
-            rel = (points - pos) @ rot
-            narrow, wide = 5.0, 90.0
-            for _ in range(30):
-                fovy = (narrow + wide) / 2
-                uv = size / 2 + (size / 2) / np.tan(np.radians(fovy) / 2) * rel[:, :2] / -rel[:, 2:]
-                inside = (uv.min() >= margin_px) and (uv.max() <= size - margin_px)
-                narrow, wide = (narrow, fovy) if inside else (fovy, wide)
-            if best is None or wide < best.fovy:
-                best = CameraPose(tuple(pos.round(3)), tuple(np.concatenate([rot[:, 0], rot[:, 1]]).round(4)), round(wide, 1))
-    return best
+    pos = aim + distance * np.array([np.cos(up), 0.0, np.sin(up)])
+    ahead = (aim - pos) / distance
+    right = np.cross(ahead, [0.0, 0.0, 1.0])
+    right /= np.linalg.norm(right)
+    rot = np.stack([right, np.cross(right, ahead), -ahead], 1)  # camera x right, y up, looking along -z
+    rel = (points - pos) @ rot
+    narrow, wide = 5.0, 120.0
+    for _ in range(30):
+        fovy = (narrow + wide) / 2
+        uv = size / 2 + (size / 2) / np.tan(np.radians(fovy) / 2) * rel[:, :2] / -rel[:, 2:]
+        inside = (uv.min() >= margin_px) and (uv.max() <= size - margin_px)
+        narrow, wide = (narrow, fovy) if inside else (fovy, wide)
+    return CameraPose(tuple(pos.round(3)), tuple(np.concatenate([rot[:, 0], rot[:, 1]]).round(4)), round(wide, 1))

@@ -14,6 +14,7 @@ import multiprocessing as mp
 import os
 import queue
 import shutil
+import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -21,8 +22,9 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from iris_vision.data.files import atomic_output
-from iris_vision.data.robomimic_hdf5 import demo_names, open_dataset, write_array
+from iris_vision.data.files import atomic_output, check_new_output, output_lock
+from iris_vision.data.robomimic_hdf5 import DatasetError, demo_names, open_dataset, write_array
+from iris_vision.envs.checks import load_demo_model, make_env
 from iris_vision.render.renderer import RenderSpec
 
 PROGRESS_EVERY = 10  # frames between progress ticks from a worker
@@ -68,9 +70,7 @@ def _worker_env(env_args: dict):
         if env_args["env_name"] == graph_reach.ENV_NAME:
             _worker["env"] = graph_reach.GraphReachEnv(image_size=_worker["spec"].size)
         else:
-            from iris_vision.envs.robosuite_env import RobosuiteEnv
-
-            _worker["env"] = RobosuiteEnv(env_args, render=_worker["spec"])
+            _worker["env"] = make_env(_worker["src"], env_args, render=_worker["spec"])  # unknown env or robot: a DatasetError
     return _worker["env"]
 
 
@@ -86,6 +86,7 @@ def _render_demo(name: str, out_dir: str) -> tuple[str, int, int]:
         final_state = g.attrs.get("final_state")
     env = _worker_env(env_args)
     before = env.rerenders
+    load_demo_model(env, _worker["src"], name, model_file, states)  # a model that does not compile, states of another model
     env.reset_to(model_file, states[0])
     size = _worker["spec"].size
     frames = np.empty((len(states), size, size, 3), np.uint8)
@@ -109,11 +110,12 @@ def _render_demo(name: str, out_dir: str) -> tuple[str, int, int]:
         _worker["progress"].put(len(states) % PROGRESS_EVERY)
     # Compressed here, in parallel; assembly then copies the compressed chunks as they are.
     final = Path(out_dir) / f"{name}.h5"
-    tmp = final.with_name(f"{name}.{os.getpid()}.tmp")
-    with h5py.File(tmp, "w") as part:
+    # The pid in the temporary name: a replacement worker redoing this demo never shares a file with this one.
+    room = sum(a.nbytes for a in arrays.values()) + (1 << 20)  # compressed frames take less, plus HDF5's own metadata
+    with (atomic_output(final, partial=final.with_name(f"{name}.{os.getpid()}.tmp"), size=room) as tmp,
+          h5py.File(tmp, "w") as part):
         for member, images in arrays.items():
             write_array(part, member, images)
-    os.replace(tmp, final)
     return name, len(states), env.rerenders - before
 
 
@@ -121,17 +123,28 @@ def _render_demo(name: str, out_dir: str) -> tuple[str, int, int]:
 # Driver
 # ------------------------------------------------------------------------------------------------
 def _check_parts_match(parts: Path, manifest: dict) -> None:
+    """Resume from `parts` only if its frames were made with these settings from this input.
+
+    Frames of another camera or size, or of another input file, are an interrupted run's work and
+    are kept (the run is refused) unless nothing was finished. Frames of an earlier version of the
+    same input are discarded: that run failed on the file, or the file was corrected since, so the
+    corrected command starts afresh instead of being told to delete the folder."""
     path = parts / "manifest.json"
     if path.exists():
         old = json.loads(path.read_text())
-        if old != manifest:
-            raise RuntimeError(
-                f"{parts} holds frames of an earlier run with other settings:\n  earlier: {old}\n  now:     {manifest}\n"
-                f"  fix: rerun with the earlier settings to resume, or delete {parts} to start over"
-            )
-    else:
-        parts.mkdir(parents=True, exist_ok=True)
-        path.write_text(json.dumps(manifest, sort_keys=True))
+        finished = sorted(parts.glob("*.h5"))
+        changed = sorted(k for k in set(old) | set(manifest) if old.get(k) != manifest.get(k))
+        if changed and finished and not set(changed) <= {"src_size", "src_mtime"}:
+            raise DatasetError(parts, f"holds {len(finished)} demos' frames of an earlier run with other settings "
+                               f"({', '.join(f'{k}: {old.get(k)} -> {manifest.get(k)}' for k in changed)})",
+                               f"rerun with the earlier settings to resume it, or delete {parts} to start over")
+        if changed:
+            if finished:
+                print(f"note: {manifest['src']} changed since {parts} was begun; rendering its {len(finished)} "
+                      "finished demos again", file=sys.stderr)
+            shutil.rmtree(parts)
+    parts.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(manifest, sort_keys=True))
 
 
 def render_dataset(
@@ -144,8 +157,12 @@ def render_dataset(
 ) -> RenderReport:
     """Render `obs/<camera>_image` (and `next_obs/...` where present) for every demo of `src` into `out`."""
     src, out = Path(src).resolve(), Path(out).resolve()
-    if src == out:
-        raise ValueError(f"--out must differ from --dataset ({src}): inputs are never modified in place")
+    check_new_output(out, inputs=[src])
+    with output_lock(out):
+        return _render_dataset(src, out, spec, workers, backend, progress)
+
+
+def _render_dataset(src: Path, out: Path, spec: RenderSpec, workers: int, backend: str, progress: bool) -> RenderReport:
     with open_dataset(src, require_states=True) as f:
         names = demo_names(f)
         lengths = {n: len(f["data"][n]["states"]) for n in names}
@@ -211,7 +228,9 @@ def _render_in_pool(src: Path, parts: Path, spec: RenderSpec, backend: str, todo
 
 def _assemble(src: Path, out: Path, parts: Path, names: list[str], spec: RenderSpec) -> None:
     key = f"{spec.camera}_image"
-    with atomic_output(out) as tmp, h5py.File(src, "r") as fin, h5py.File(tmp, "w") as fout:
+    # The input and the frames, copied chunk by chunk as they are, plus HDF5's own metadata.
+    room = src.stat().st_size + sum(p.stat().st_size for p in parts.glob("*.h5")) + (1 << 20)
+    with atomic_output(out, size=room) as tmp, h5py.File(src, "r") as fin, h5py.File(tmp, "w") as fout:
         for k, v in fin.attrs.items():
             fout.attrs[k] = v
         for top in fin:

@@ -98,7 +98,7 @@ class SceneRenderer:
         cam_id = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_CAMERA, spec.camera)
         if cam_id < 0:
             names = [mujoco.mj_id2name(self.model, mujoco.mjtObj.mjOBJ_CAMERA, i) for i in range(self.model.ncam)]
-            raise ValueError(f"camera {spec.camera!r} is not in the model; cameras: {names}")
+            raise ValueError(f"camera {spec.camera!r} is not in the model (cameras: {names}); fix: name one of those cameras")
         _gl_context(spec.size).make_current()
         self._scene = mujoco.MjvScene(self.model, maxgeom=_MAX_GEOM)
         self._context = mujoco.MjrContext(self.model, mujoco.mjtFontScale.mjFONTSCALE_150)

@@ -20,8 +20,10 @@ from lightning.pytorch.loggers import CSVLogger
 
 from iris_vision.algos import PolicyModule, algo_class
 from iris_vision.algos.base import check_encoder_blob
+from iris_vision.data.files import check_new_output, output_lock
 from iris_vision.data.robomimic_hdf5 import DatasetError, open_dataset
 from iris_vision.data.sequence import IMAGE_MODES, DataConfig, ObsSpec, SequenceDataModule
+from iris_vision.envs.checks import check_action_width, check_frames_upright
 from iris_vision.training.callbacks import AtomicCheckpointIO, EvalCallback, Evaluate
 from landmark.checkpoints import CheckpointError, load_checkpoint
 from landmark.config import save_config
@@ -87,7 +89,15 @@ def check_resume_checkpoint(ckpt: dict, last: Path, spec: ObsSpec, dataset: str 
 def train(cfg: dict, dataset: str | os.PathLike, out: str | os.PathLike, obs_mode: str = "low_dim",
           landmark_ckpt: str | os.PathLike | None = None, resume: bool = False, evaluate: Evaluate | None = None,
           progress: bool = True, extra_callbacks: list[L.Callback] = ()) -> PolicyModule:
-    out = Path(out)
+    """Train into the run directory `out` (which must not be a file, the dataset say), holding OUT.lock
+    meanwhile so that a second run on the same directory stops at once."""
+    out = check_new_output(out, inputs=[dataset], directory=True)
+    with output_lock(out):
+        return _train(cfg, dataset, out, obs_mode, landmark_ckpt, resume, evaluate, progress, extra_callbacks)
+
+
+def _train(cfg: dict, dataset: str | os.PathLike, out: Path, obs_mode: str, landmark_ckpt: str | os.PathLike | None,
+           resume: bool, evaluate: Evaluate | None, progress: bool, extra_callbacks: list[L.Callback]) -> PolicyModule:
     landmark_ckpt = None if landmark_ckpt is None else str(landmark_ckpt)  # a str in the hparams: weights_only loads refuse Paths
     last = out / "checkpoints" / "last.ckpt"
     if resume and not last.exists():
@@ -106,10 +116,13 @@ def train(cfg: dict, dataset: str | os.PathLike, out: str | os.PathLike, obs_mod
 
         check_landmark_ckpt_matches_dataset(dataset, landmark_ckpt)
         encoder = LandmarkEncoder.load(landmark_ckpt)
+        check_frames_upright(dataset, encoder.camera)  # flipped frames would train on garbage codes
     dm = SequenceDataModule(DataConfig(path=str(dataset), obs_mode=obs_mode, obs_keys=cfg["data"]["obs_keys"],
                                        filter_key=cfg["data"]["filter_key"], seq_length=seq_length(cfg["algo"]),
                                        batch_size=int(t["batch_size"]), seed=int(t["seed"]), landmark_ckpt=landmark_ckpt,
                                        pad_end=bool(cfg["data"]["pad_end"])), encoder)
+    # Here, not as an error in every episode of the first evaluation.
+    check_action_width(dataset, dm.env_args, dm.seq.action_dim)
     if resumed is not None:
         check_resume_checkpoint(resumed, last, dm.spec, dataset)
 

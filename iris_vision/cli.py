@@ -1,0 +1,18 @@
+"""What the scripts share about their command lines: counts that argparse's `type=int` lets through."""
+
+from __future__ import annotations
+
+import argparse
+
+
+def below_minimum(args: argparse.Namespace, **minimum: int) -> str | None:
+    """The first of `args`' counts (by dest name) given below its minimum, as a one-line error, or None.
+
+    A count of 0 or less is no request at all (0 demos, 0 steps, -5 episodes): refusing it at once
+    beats a default silently taken in its place, or a failure deep inside the run."""
+    for dest, least in minimum.items():
+        value = getattr(args, dest)
+        if value is not None and value < least:
+            flag = "--" + dest.replace("_", "-")
+            return f"{flag} {value}: must be at least {least}; fix: pass {flag} {least} or more, or leave it out for its default"
+    return None
