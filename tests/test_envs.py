@@ -159,13 +159,15 @@ def test_framed_camera_is_upright_and_keeps_the_workspace_in_frame(task):
     data = mujoco.MjData(model)
     site = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, "gripper0_right_grip_site")
     obj = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "cube_main" if task == "lift" else "Can_main")
+    eef = []
     for state in demo.states[:: max(1, len(demo.states) // 20)]:
         data.qpos[:] = state[1 : 1 + model.nq]
         mujoco.mj_kinematics(model, data)
         mujoco.mj_camlight(model, data)
         uv = project(model, data, FRAMED_CAMERA, np.stack([data.site_xpos[site], data.xpos[obj]]), 128)
         assert (uv > 2).all() and (uv < 126).all(), uv
-    wide = pixels_per_cm(model, data, "frontview", data.site_xpos[site], 128)
-    framed = pixels_per_cm(model, data, FRAMED_CAMERA, data.site_xpos[site], 128)
+        eef.append(data.site_xpos[site].copy())
+    wide = pixels_per_cm(model, data, "frontview", np.mean(eef, 0), 128)
+    framed = pixels_per_cm(model, data, FRAMED_CAMERA, np.mean(eef, 0), 128)
     assert framed[0] > wide[0]  # depth (x), the axis the front view barely sees
     env.close()
