@@ -20,7 +20,7 @@ loss:
   equivariance: 1.0
   separation: 0.0
   separation_std: 0.05
-  stillness: 0.0          # penalty on landmarks that barely move over a batch; off as on Lift (docs/results.md)
+  stillness: 0.0          # penalty on landmarks that barely move over a batch (losses.stillness); off: not shown to help
   stillness_std: 0.05     # spread below which a landmark counts as parked, normalised units (~3 px of 128)
 augment:
   jitter: [0.4, 0.4, 0.4, 0.3]   # brightness, contrast, saturation, hue (Dundar et al.)

@@ -1,0 +1,29 @@
+"""The shipped landmark encoders under results/landmarks/: they load weights-only and read live frames of their camera."""
+
+import numpy as np
+import pytest
+import torch
+
+from conftest import ROOT
+from iris_vision.envs.robosuite_env import RobosuiteEnv, make_env_args
+from iris_vision.render.renderer import RenderSpec
+from landmark import LandmarkEncoder
+
+SHIPPED = {"lift": ROOT / "results" / "landmarks" / "lift.ckpt", "can": ROOT / "results" / "landmarks" / "can.ckpt"}
+
+
+@pytest.mark.parametrize("task", sorted(SHIPPED))
+def test_shipped_encoder_reads_live_frames_of_its_camera(task):
+    encoder = LandmarkEncoder.load(SHIPPED[task])
+    assert (encoder.camera, encoder.image_size) == ("frontview_framed", 128)
+    env = RobosuiteEnv(make_env_args(task), render=RenderSpec(camera=encoder.camera, size=encoder.image_size))
+    env.reset(seed=0)
+    still = env.render()
+    for _ in range(15):  # move the arm: the codes must follow
+        env.step(np.array([0.0, 1.0, 0.0, 0.0, 0.0, 0.0, -1.0]))
+    moved = env.render()
+    env.close()
+    with torch.no_grad():
+        codes = encoder(torch.from_numpy(np.stack([still, moved]))).cpu().numpy()
+    assert codes.shape == (2, 32) and np.isfinite(codes).all() and np.abs(codes).max() <= 1
+    assert np.abs(codes[1] - codes[0]).max() > 2 / 128  # some landmark moved by more than a pixel
