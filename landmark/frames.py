@@ -13,7 +13,8 @@ from pathlib import Path
 
 import h5py
 import numpy as np
-from tqdm import tqdm
+
+from landmark.progress import progress_bar
 
 
 class FrameDataError(ValueError):
@@ -103,7 +104,7 @@ def load_frames(path: str | os.PathLike, demos: list[str], camera: str, image_si
                              "give each of the training and held-out filter keys at least one demo")
     chunks, index = [], []
     with _open(path) as f:
-        for i, name in enumerate(tqdm(demos, desc=f"loading {key}", unit="demo", disable=not progress)):
+        for i, name in enumerate(progress_bar(demos, desc=f"loading {key}", unit="demo", disable=not progress)):
             if name not in f.get("data", {}):
                 raise FrameDataError(path, "is named by a filter key but does not exist", "rebuild the masks", demo=name)
             g = f["data"][name]

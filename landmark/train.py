@@ -15,6 +15,7 @@ from landmark.config import load_config, save_config
 from landmark.datamodule import LandmarkDataModule
 from landmark.frames import FrameDataError, only_camera
 from landmark.module import LandmarkModule
+from landmark.progress import lightning_progress
 
 
 def build(cfg: dict, dataset: str | os.PathLike, progress: bool = True) -> tuple[LandmarkModule, LandmarkDataModule]:
@@ -84,7 +85,7 @@ def pretrain(cfg: dict, dataset: str | os.PathLike, out: str | os.PathLike, prog
     trainer = L.Trainer(
         max_steps=t["max_steps"], accelerator=t["accelerator"], devices=1, precision=t["precision"],
         gradient_clip_val=t["gradient_clip_val"], val_check_interval=t["val_every_steps"], check_val_every_n_epoch=None,
-        num_sanity_val_steps=0, logger=loggers, callbacks=[checkpoints, LandmarkPictures(out)],
+        num_sanity_val_steps=0, logger=loggers, callbacks=[checkpoints, LandmarkPictures(out), *lightning_progress(progress)],
         enable_progress_bar=progress, log_every_n_steps=min(50, t["val_every_steps"]), default_root_dir=out,
         enable_model_summary=progress, plugins=[WeightsOnlyCheckpointIO("landmark resume checkpoint")],
     )

@@ -8,7 +8,8 @@
 reach the goal are kept, each ending at its first success. Defaults mirror the IRIS paper: Lift 137
 demos, Can 225, Graph Reach 250. --policy random: smoothed random actions (robosuite tasks), for
 tests and pipeline checks. Same seed, same file; rerun an
-interrupted command to resume.
+interrupted command to resume. A worker that dies is replaced and its attempt run again;
+SIGTERM/SIGINT end the workers and exit 143/130, finished attempts kept for the rerun.
 """
 
 from __future__ import annotations
@@ -17,9 +18,12 @@ import argparse
 import os
 import sys
 
+from iris_vision.interrupts import exits_on_signals
+
 DEFAULT_DEMOS = {"lift": 137, "can": 225, "graph_reach": 250}
 
 
+@exits_on_signals("finished attempts stay in OUT.parts; rerun the same command to resume")
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--task", default="lift", choices=sorted(DEFAULT_DEMOS))

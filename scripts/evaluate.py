@@ -15,7 +15,8 @@ per step), and with --video K: DIR/videos/episode_<i>.mp4 and DIR/contact_sheet.
 DIR defaults to <ckpt stem>_eval beside the checkpoint; with several checkpoints, --out DIR
 holds one DIR/<run dir>_<ckpt stem> each. With several checkpoints or --dataset, ends with a
 markdown table (and a row for the demonstrations). Exit status 3 when some episodes ended in an
-error (their records say why).
+error (their records say why); 143 or 130 when stopped by SIGTERM or SIGINT (the workers end, and
+the checkpoints already evaluated keep their outputs).
 """
 
 from __future__ import annotations
@@ -26,7 +27,10 @@ import sys
 from dataclasses import asdict
 from pathlib import Path
 
+from iris_vision.interrupts import exits_on_signals
 
+
+@exits_on_signals("the evaluations that finished are written; the interrupted one wrote no metrics.json")
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--ckpt", action="append", required=True,

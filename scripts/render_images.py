@@ -6,7 +6,9 @@
         [--workers N] [--backend auto|egl|osmesa] [--full-meshes] [--max-error-mm 2.0]
 
 Writes obs/<camera>_image (N, size, size, 3) uint8, upright (and next_obs/... where IN has next_obs),
-plus everything else of IN, to OUT. IN is never modified. Rerun the same command to resume.
+plus everything else of IN, to OUT. IN is never modified. Rerun the same command to resume. A
+worker that dies (OOM, GL crash) is replaced and its demo rendered again; SIGTERM/SIGINT end the
+workers and exit 143/130, finished demos kept for the rerun.
 """
 
 from __future__ import annotations
@@ -15,7 +17,10 @@ import argparse
 import os
 import sys
 
+from iris_vision.interrupts import exits_on_signals
 
+
+@exits_on_signals("finished demos stay in OUT.parts; rerun the same command to resume")
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--dataset", required=True, help="input robomimic-layout HDF5 with states and model_file")
@@ -66,9 +71,12 @@ def main(argv: list[str] | None = None) -> int:
         camera, size = encoder.camera, int(encoder.image_size)
     spec = RenderSpec(camera=camera, size=size, fast=not args.full_meshes,
                       max_error_mm=args.max_error_mm)
+    from iris_vision.workers import WorkerError
+
     try:
         report = render_dataset(args.dataset, args.out, spec, workers=args.workers, backend=backend, progress=not args.quiet)
-    except (DatasetError, ValueError) as e:  # ValueError: e.g. a camera the model lacks
+    # WorkerError: a demo keeps killing its worker (finished demos stay); ValueError: e.g. a camera the model lacks
+    except (DatasetError, WorkerError, ValueError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
     print(

@@ -9,7 +9,9 @@ full set of fixed instances; then write the report.
 
 RUN_DIR defaults to runs/experiments/<name>. Rerun the same command to resume: finished runs are
 skipped, interrupted trainings resume from their last checkpoint. RUN_DIR/report.md at the end
-(also: python scripts/make_report.py RUN_DIR at any time).
+(also: python scripts/make_report.py RUN_DIR at any time). A run whose final evaluation had
+episodes ending in an error is not finished: its records go to <run>/final_errors/, a rerun
+evaluates it again, and the exit status is 3 (130/143 when interrupted by SIGINT/SIGTERM).
 """
 
 from __future__ import annotations
@@ -19,7 +21,10 @@ import os
 import sys
 from pathlib import Path
 
+from iris_vision.interrupts import exits_on_signals
 
+
+@exits_on_signals("finished runs stay; rerun the same command to resume (a training from its last checkpoint)")
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--config", required=True)
@@ -31,13 +36,16 @@ def main(argv: list[str] | None = None) -> int:
 
     from iris_vision.data.robomimic_hdf5 import DatasetError
     from iris_vision.eval.evaluate import EvaluationError
-    from iris_vision.eval.experiment import load_experiment, run_experiment
+    from iris_vision.eval.experiment import RunErrors, load_experiment, run_experiment
     from iris_vision.eval.report import make_report
 
     try:
         cfg = load_experiment(args.config, args.overrides)
         out = run_experiment(cfg, args.out or Path("runs/experiments") / cfg["name"], progress=not args.quiet)
         report = make_report(out)
+    except RunErrors as e:  # as evaluate.py: 3 when episodes ended in an error (those runs stay unfinished)
+        print(f"error: {e}", file=sys.stderr)
+        return 3
     except (DatasetError, EvaluationError, FileNotFoundError, FileExistsError, KeyError, ValueError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2

@@ -10,7 +10,9 @@ Config: configs/iris/base.yaml, then configs/iris/<algo>.yaml, then each --confi
 file such as configs/iris/graph_reach.yaml), then --set overrides; the merged config is saved as
 DIR/config.yaml. --resume continues DIR from its last checkpoint with the config saved there
 (--max-steps may raise the step budget). Writes DIR/policy.ckpt, periodic checkpoints and
-DIR/logs/version_<k>/metrics.csv (one version per start or resume).
+DIR/logs/version_<k>/metrics.csv (one version per start or resume). SIGINT/SIGTERM stop at the end
+of a step, save it as DIR/checkpoints/last.ckpt and exit 130/143; a start killed before its first
+checkpoint is simply run again, with or without --resume.
 
 --obs: low_dim reads state keys (data.obs_keys); image reads only the 16 landmarks (32-D) of the
 frames, the paper's setting; image_proprio reads the landmarks plus robot0_eef_pos, robot0_eef_quat
@@ -25,10 +27,13 @@ import os
 import sys
 from pathlib import Path
 
+from iris_vision.interrupts import exits_on_signals
+
 ALGOS = ["iris", "iris_no_q", "iris_no_goal_vae", "bc", "bc_rnn", "bcq"]
 OBS_MODES = ["low_dim", "image", "image_proprio"]  # iris_vision.data.sequence.OBS_MODES, without importing torch for --help
 
 
+@exits_on_signals("the last step is saved in OUT/checkpoints/last.ckpt when training had begun; rerun with --resume to continue")
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--obs", default="low_dim", choices=OBS_MODES)

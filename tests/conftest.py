@@ -73,3 +73,53 @@ def assert_same(a, b):
             assert np.array_equal(a[k], b[k]), k
         else:
             assert a[k] == b[k], k
+
+
+# --- real processes: the fault-injection tests find and watch a script's workers through /proc ----
+def children(pid: int) -> list[int]:
+    """Pids of the live processes whose parent is `pid` (a script's workers)."""
+    found = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()  # after "(comm)": state, ppid, ...
+        except OSError:  # it exited while we looked
+            continue
+        if int(fields[1]) == pid and fields[0] != "Z":
+            found.append(int(stat.parent.name))
+    return found
+
+
+def workers(pid: int) -> list[int]:
+    """The multiprocessing workers among a process's children (not its resource tracker, also spawned)."""
+    found = []
+    for child in children(pid):
+        try:
+            if b"spawn_main" in (Path("/proc") / str(child) / "cmdline").read_bytes():
+                found.append(child)
+        except OSError:
+            continue
+    return found
+
+
+def state(pid: int) -> str | None:
+    """A process's state letter (R running, S waiting, Z exited, ...), None when it is gone."""
+    try:
+        return (Path("/proc") / str(pid) / "stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return None
+
+
+def alive(pid: int) -> bool:
+    """Whether `pid` is a running process (a zombie, exited but not yet reaped, runs nothing)."""
+    return state(pid) not in (None, "Z")
+
+
+def wait_for(condition, timeout: float, what: str, proc=None) -> None:
+    """Poll `condition()` until true; fail after `timeout` s, or at once if `proc` exited meanwhile."""
+    import time
+
+    deadline = time.time() + timeout
+    while not condition():
+        assert proc is None or proc.poll() is None, f"the process exited (status {proc.returncode}) before {what}"
+        assert time.time() < deadline, f"timed out waiting for {what}"
+        time.sleep(0.05)

@@ -189,3 +189,23 @@ def test_graph_reach_frames_render_through_render_images(graph_file, tmp_path):
         frames = f["data/demo_0/obs/frontview_image"][()]
         assert frames.shape == (len(src["data/demo_0/actions"]), 32, 32, 3)
         assert not np.array_equal(frames[0], frames[-1]), "the agent moves across the frames"
+
+
+def test_collection_survives_a_killed_worker(graph_file, tmp_path):
+    """SIGKILL to a collect worker mid-run: its attempt is run again by a new worker (same seed), so the
+    file is the one a single worker writes, and the run ends instead of waiting on the lost attempt."""
+    from conftest import wait_for, workers
+
+    out, parts = tmp_path / "killed.hdf5", tmp_path / "killed.hdf5.parts"
+    proc = subprocess.Popen([sys.executable, COLLECT, "--task", "graph_reach", "--num-demos", "20", "--seed", "0",
+                             "--workers", "2", "--quiet", "--out", str(out)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        wait_for(lambda: list(parts.glob("attempt_*.h5")), 300, "a first attempt", proc)
+        os.kill(workers(proc.pid)[0], signal.SIGKILL)
+        _, err = proc.communicate(timeout=120)
+    finally:
+        proc.kill()
+    assert proc.returncode == 0, err
+    assert "its worker died (exit code -9)" in err
+    assert all(np.array_equal(a, b) for a, b in zip(actions_of(graph_file), actions_of(out), strict=True))

@@ -370,3 +370,72 @@ def test_report_on_a_synthetic_run_directory(tmp_path):
     for png in ("learning_curves.png", "graph_reach_paths.png"):
         assert (root / png).stat().st_size > 10_000
     assert make_report.main([str(tmp_path / "nothing")]) == 2
+
+
+# --- interruptions and errors in real processes --------------------------------------------------
+@pytest.fixture(scope="module")
+def lines_policy(tmp_path_factory):
+    """A tiny BC policy for Graph Reach (trained on write_lines data), which never reaches the goal."""
+    from iris_helpers import tiny_config, write_lines
+
+    from iris_vision.training.run import train
+
+    d = tmp_path_factory.mktemp("lines_policy")
+    train(tiny_config("bc", max_steps=2), write_lines(d / "lines.hdf5"), d / "run", progress=False)
+    return d / "run" / "policy.ckpt"
+
+
+def test_sigterm_to_an_evaluation_parent_ends_every_worker(lines_policy, tmp_path):
+    """SIGTERM to evaluate.py while two workers run endless episodes: it exits 143 (interrupted) with
+    one line, no metrics.json, and no worker process left behind (not even one stuck in an episode)."""
+    import subprocess
+    import sys
+
+    from conftest import ROOT, alive, children, wait_for, workers
+
+    out = tmp_path / "eval"
+    proc = subprocess.Popen([sys.executable, str(ROOT / "scripts" / "evaluate.py"), "--ckpt", str(lines_policy),
+                             "--episodes", "4", "--horizon", "10000000", "--workers", "2", "--set", "num_envs=1",
+                             "--out", str(out), "--quiet"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        wait_for(lambda: len(workers(proc.pid)) == 2, 300, "two evaluation workers", proc)
+        pids = children(proc.pid)  # the workers, and multiprocessing's resource tracker
+        time.sleep(3)  # into their first episodes (10^7 steps: they would run for half an hour)
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        proc.kill()
+    assert proc.returncode == 143, err
+    assert "interrupted by SIGTERM" in err and "Traceback" not in err
+    assert not (out / "metrics.json").exists()
+    wait_for(lambda: not any(alive(p) for p in pids), 10, "the workers to be gone")
+
+
+def test_experiment_with_evaluation_errors_is_not_recorded_as_finished(tmp_path, capsys):
+    """Every final-evaluation episode fails (the environment breaks at its first step): the run is not
+    finished (no final/metrics.json, exit 3, the records in final_errors/), and a rerun evaluates it
+    again instead of skipping it."""
+    import h5py
+    import run_experiment
+    import yaml
+    from iris_helpers import write_lines
+
+    data = write_lines(tmp_path / "lines.hdf5")
+    with h5py.File(data, "a") as f:  # GraphReachEnv builds with it, and raises TypeError at its first step
+        f["data"].attrs["env_args"] = json.dumps({**make_env_args(), "env_kwargs": {"max_step": "fast"}})
+    cfg = {"name": "broken", "dataset": str(data), "algos": ["bc"], "seeds": [0], "subsets": ["train"],
+           "train_overrides": ["train.max_steps=2", "train.batch_size=16", "train.precision=32-true", "algo.actor.hidden=[16]"],
+           "final_eval": {"episodes": 2, "horizon": 30, "workers": 0}}
+    (tmp_path / "exp.yaml").write_text(yaml.safe_dump(cfg))
+    argv = ["--config", str(tmp_path / "exp.yaml"), "--out", str(tmp_path / "run"), "--quiet"]
+    run = tmp_path / "run" / "train" / "bc" / "seed_0"
+    assert run_experiment.main(argv) == 3
+    assert "2 of 2 final-evaluation episodes ended in an error" in capsys.readouterr().err
+    assert (run / "policy.ckpt").exists() and not (run / "final" / "metrics.json").exists()
+    record = json.loads((run / "final_errors" / "metrics.json").read_text())
+    assert record["errors"] == 2 and "TypeError" in record["per_episode"][0]["error"]
+    before = (run / "final_errors" / "metrics.json").stat().st_mtime_ns
+    assert run_experiment.main(argv) == 3  # evaluated again, not skipped as finished
+    assert (run / "final_errors" / "metrics.json").stat().st_mtime_ns != before
+    assert not (run / "final" / "metrics.json").exists()

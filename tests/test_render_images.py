@@ -153,3 +153,75 @@ def test_landmark_ckpt_picks_its_camera_and_size(random_lift_file, tmp_path, cap
                                "--size", "128", "--quiet"]) == 2
     assert "drop --camera/--size" in capsys.readouterr().err
     assert not (tmp_path / "x.hdf5").exists()
+
+
+# --- workers that die, parents that die -----------------------------------------------------------
+@pytest.fixture(scope="module")
+def uneven_lift_file(tmp_path_factory, lift_env_args):
+    """A 150-step and a 12-step random Lift demo: with two workers (longest first), the short one is
+    done while the long one is still being rendered."""
+    from iris_vision.data.collect_random import random_demo
+    from iris_vision.data.robomimic_hdf5 import write_dataset
+
+    env = RobosuiteEnv(lift_env_args)
+    demos = [random_demo(env, steps=n, seed=s) for s, n in ((2, 150), (3, 12))]
+    env.close()
+    path = tmp_path_factory.mktemp("uneven") / "uneven.hdf5"
+    write_dataset(path, demos, lift_env_args, masks={"train": ["demo_0", "demo_1"]})
+    return path
+
+
+def _render_two_workers(src, out, stderr=subprocess.PIPE):
+    return subprocess.Popen([sys.executable, SCRIPT, "--dataset", str(src), "--out", str(out), "--size", "64", "--workers", "2",
+                             "--quiet"], stdout=subprocess.PIPE, stderr=stderr, text=True)
+
+
+def test_a_worker_killed_mid_render_is_replaced_and_the_file_is_the_same(uneven_lift_file, tmp_path):
+    """SIGKILL (as the OOM killer or a GL segfault) to the workers while one renders the long demo: the
+    run neither hangs nor fails; a new worker renders that demo again, to the same file as one worker."""
+    import render_images
+    from conftest import state, wait_for, workers
+
+    out, parts = tmp_path / "out.hdf5", tmp_path / "out.hdf5.parts"
+    rendering: list[int] = []
+
+    def busy() -> bool:
+        rendering[:] = [p for p in workers(proc.pid) if state(p) == "R"]
+        return len(rendering) == 1
+
+    proc = _render_two_workers(uneven_lift_file, out)
+    try:
+        wait_for(lambda: (parts / "demo_1.h5").exists(), 300, "the short demo", proc)
+        time.sleep(0.3)  # its worker goes back to waiting on its pipe (state S); the other renders (state R)
+        wait_for(busy, 30, "the busy worker", proc)
+        assert not (parts / "demo_0.h5").exists(), "the long demo finished too soon to be killed mid-render"
+        os.kill(rendering[0], signal.SIGKILL)
+        _, err = proc.communicate(timeout=300)
+    finally:
+        proc.kill()
+    assert proc.returncode == 0, err
+    assert "render 'demo_0': its worker died (exit code -9); running it again in a new worker" in err
+    ref = tmp_path / "ref.hdf5"
+    assert render_images.main(["--dataset", str(uneven_lift_file), "--out", str(ref), "--size", "64", "--workers", "1",
+                               "--quiet"]) == 0
+    assert_same(contents(out), contents(ref))
+
+
+def test_workers_orphaned_by_kill_9_of_their_parent_exit_quietly(uneven_lift_file, tmp_path):
+    """kill -9 of render_images.py mid-render: its workers end at once, without a traceback."""
+    from conftest import alive, children, wait_for, workers
+
+    log = tmp_path / "stderr.txt"
+    with open(log, "w") as stderr:
+        proc = _render_two_workers(uneven_lift_file, tmp_path / "out.hdf5", stderr=stderr)
+    try:
+        wait_for(lambda: len(workers(proc.pid)) == 2, 300, "two render workers", proc)
+        pids = children(proc.pid)  # the workers, and multiprocessing's resource tracker
+        time.sleep(3)  # building their environments and rendering
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait(timeout=30)
+    finally:
+        proc.kill()
+    wait_for(lambda: not any(alive(p) for p in pids), 10, "the orphaned workers to exit")
+    text = log.read_text()
+    assert "Traceback" not in text and "BrokenPipe" not in text, text

@@ -122,3 +122,83 @@ def test_observation_mode_sets_the_policy_input_width(tmp_path, capsys):
                             "--quiet"]) == 2
     err = capsys.readouterr().err
     assert "'obs/robot0_eef_pos'" in err and "fix: --obs image_proprio needs" in err
+
+
+def _train_in_background(lines, out, *extra):
+    """train_iris.py in its own process, with no checkpoint for the first 10^6 steps."""
+    import subprocess
+    import sys
+
+    from conftest import ROOT
+
+    sets = ["train.ckpt_every=1000000", "algo.actor.hidden=[16]", "train.batch_size=16", "train.precision=32-true"]
+    return subprocess.Popen([sys.executable, str(ROOT / "scripts" / "train_iris.py"), "--dataset", str(lines), "--algo", "bc",
+                             "--out", str(out), "--max-steps", "1000000", *[a for s in sets for a in ("--set", s)], *extra],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def test_a_start_killed_before_its_first_checkpoint_can_be_rerun(lines, tmp_path):
+    """kill -9 before the first checkpoint leaves config.yaml and no checkpoint: rerunning the command
+    starts the run again, and so does --resume (no "pass --resume" / "start without --resume" loop)."""
+    import shutil
+    import signal
+
+    from conftest import wait_for
+
+    out = tmp_path / "run"
+    proc = _train_in_background(lines, out, "--quiet")
+    try:
+        wait_for(lambda: (out / "logs").exists(), 300, "training to start", proc)  # config.yaml is written just before
+        proc.send_signal(signal.SIGKILL)
+        proc.wait(timeout=30)
+    finally:
+        proc.kill()
+    assert (out / "config.yaml").exists() and not list(out.rglob("*.ckpt"))
+    shutil.copytree(out, tmp_path / "again")
+    argv = ["--dataset", str(lines), "--algo", "bc", "--max-steps", "5", "--set", "algo.actor.hidden=[16]", "--set",
+            "train.batch_size=16", "--set", "train.precision=32-true", "--quiet"]
+    assert train_iris.main(argv + ["--out", str(out)]) == 0
+    assert step_of(out / "policy.ckpt") == 5
+    again = ["--dataset", str(lines), "--out", str(tmp_path / "again"), "--resume", "--max-steps", "5", "--quiet"]
+    assert train_iris.main(again) == 0
+    assert step_of(tmp_path / "again" / "policy.ckpt") == 5
+
+
+def test_sigint_saves_the_step_it_stopped_at_and_resume_continues(lines, tmp_path):
+    """SIGINT (Ctrl-C) mid-training: exit 130 (interrupted), last.ckpt holds the step reached, --resume goes on from it."""
+    import signal
+
+    from conftest import wait_for
+
+    out = tmp_path / "run"
+    proc = _train_in_background(lines, out, "--quiet")
+    try:
+        wait_for(lambda: list((out / "logs").glob("version_0/metrics.csv")), 300, "some steps", proc)
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        proc.kill()
+    assert proc.returncode == 130, err
+    assert "interrupted by SIGINT" in err and "Traceback" not in err
+    reached = step_of(out / "checkpoints" / "last.ckpt")
+    assert 0 < reached < 1_000_000 and not (out / "policy.ckpt").exists()
+    resume = ["--dataset", str(lines), "--out", str(out), "--resume", "--max-steps", str(reached + 5), "--quiet"]
+    assert train_iris.main(resume) == 0
+    assert step_of(out / "policy.ckpt") == reached + 5
+
+
+def test_progress_off_a_terminal_is_a_few_lines(lines, tmp_path, capsys):
+    """Under pytest stderr is not a terminal, as in `run.sh > log`: tqdm bars redraw at most every 30 s
+    and Lightning's bar becomes one plain line per 30 s (here: the final one), not a redraw per step."""
+    import io
+
+    from landmark.progress import on_terminal, progress_bar
+
+    assert not on_terminal()
+    log = io.StringIO()
+    for _ in progress_bar(range(5000), file=log, desc="loop"):
+        pass
+    assert log.getvalue().count("\r") <= 3  # the first draw and the final one (tqdm's default: every 0.1 s)
+    train(tiny_config("bc", max_steps=10, log_every=1), lines, tmp_path / "run", progress=True)
+    err = capsys.readouterr().err
+    assert "train step 10/10" in err and "\r" not in err

@@ -9,7 +9,6 @@ into place when complete), so an interrupted run redoes no finished attempt.
 from __future__ import annotations
 
 import json
-import multiprocessing as mp
 import os
 import shutil
 from dataclasses import dataclass
@@ -20,9 +19,11 @@ import h5py
 from iris_vision.data.files import atomic_output, check_new_output, output_lock
 from iris_vision.data.masks import make_masks
 from iris_vision.data.robomimic_hdf5 import DatasetError, Demo, read_demo, write_demo, write_masks
+from iris_vision.workers import TaskPool
 
 TASKS = ("lift", "can", "graph_reach")
 POLICIES = ("scripted", "random")
+HANG_TIMEOUT_S = 1800.0  # an attempt (one episode, no rendering) that takes this long is a hung worker: killed, redone
 
 
 @dataclass(frozen=True)
@@ -63,8 +64,8 @@ class CollectReport:
 _worker: dict = {}
 
 
-def _init_worker(spec: CollectSpec) -> None:
-    _worker.update(spec=spec, env=None)
+def _init_worker(spec: CollectSpec, report=None) -> None:
+    _worker.update(spec=spec, env=None)  # `report` (progress, from a TaskPool): attempts report none
 
 
 def _env(spec: CollectSpec):
@@ -143,7 +144,7 @@ def collect(spec: CollectSpec, num_demos: int, out: str | os.PathLike, workers: 
 
 def _collect(spec: CollectSpec, num_demos: int, out: Path, workers: int, progress: bool,
              max_attempts_per_demo: int) -> CollectReport:
-    from tqdm import tqdm
+    from landmark.progress import progress_bar
 
     parts = out.with_name(out.name + ".parts")
     manifest = parts / "manifest.json"
@@ -158,7 +159,7 @@ def _collect(spec: CollectSpec, num_demos: int, out: Path, workers: int, progres
     manifest.write_text(json.dumps(settings, sort_keys=True))
 
     done = _done_attempts(parts)
-    bar = tqdm(total=num_demos, desc=f"collect {spec.task}", unit="demo", disable=not progress)
+    bar = progress_bar(total=num_demos, desc=f"collect {spec.task}", unit="demo", disable=not progress)
 
     def kept_prefix() -> list[int]:
         """Attempts 0..j with no gaps; the kept ones among them, in order."""
@@ -171,27 +172,30 @@ def _collect(spec: CollectSpec, num_demos: int, out: Path, workers: int, progres
 
     pool = None
     if workers > 1:
-        pool = mp.get_context("spawn").Pool(workers, initializer=_init_worker, initargs=(spec,))
+        # A worker that dies or hangs is replaced and its attempt run again (same seed, same demo).
+        pool = TaskPool(workers, _init_worker, (spec,), _attempt, what="collect attempt", hang_timeout_s=HANG_TIMEOUT_S)
     else:
         _init_worker(spec)
     try:
         while len(kept := kept_prefix()) < num_demos:
-            bar.n = len(kept)
-            bar.refresh()
+            bar.update(len(kept) - bar.n)  # update(), not refresh(): off a terminal it redraws only now and then
             first_missing = next(k for k in range(len(done) + 1) if k not in done)
             if first_missing >= num_demos * max_attempts_per_demo:
                 raise RuntimeError(f"the {spec.task} demonstrator kept {len(kept)} of {first_missing} attempts; "
                                    "it fails too often to collect the requested demos")
-            batch = [k for k in range(first_missing, first_missing + 4 * max(workers, 1) + num_demos - len(kept)) if k not in done]
-            results = pool.imap(_attempt_star, [(k, str(parts)) for k in batch]) if pool else (
-                _attempt(k, str(parts)) for k in batch)
-            for k, length in results:
-                done[k] = length
-                if len(kept_prefix()) >= num_demos:
-                    break
+            window = first_missing + 4 * max(workers, 1) + num_demos - len(kept)
+            batch = [k for k in range(first_missing, window) if k not in done]
+            if pool is None:
+                k, length = _attempt(batch[0], str(parts))
+            else:  # keep the workers on the earliest attempts not done, one result at a time
+                for k in batch:
+                    if k not in pool.pending:
+                        pool.submit(k, (k, str(parts)))
+                k, length = pool.next_result()[1]
+            done[k] = length
     finally:
         if pool is not None:
-            pool.terminate()
+            pool.kill()  # attempts still running are not needed (or the run failed)
         bar.n = min(len(kept_prefix()), num_demos)
         bar.close()
 
@@ -200,10 +204,6 @@ def _collect(spec: CollectSpec, num_demos: int, out: Path, workers: int, progres
     _assemble(out, parts, kept, spec, attempted)
     shutil.rmtree(parts)
     return CollectReport(len(kept), attempted, sum(done[k] for k in kept))
-
-
-def _attempt_star(args: tuple[int, str]) -> tuple[int, int]:
-    return _attempt(*args)
 
 
 def _assemble(out: Path, parts: Path, kept: list[int], spec: CollectSpec, attempted: int) -> None:

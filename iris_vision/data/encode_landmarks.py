@@ -9,11 +9,11 @@ from pathlib import Path
 import h5py
 import numpy as np
 import torch
-from tqdm import tqdm
 
 from iris_vision.data.files import atomic_output, check_new_output, output_lock
 from iris_vision.data.robomimic_hdf5 import DatasetError, demo_names, open_dataset
 from iris_vision.envs.checks import check_frames_upright
+from landmark.progress import progress_bar
 
 LANDMARK_KEY = "landmarks"
 
@@ -56,7 +56,7 @@ def _encode_dataset(encoder: torch.nn.Module, src: Path, out: Path, progress: bo
     with atomic_output(out, size=room) as tmp:
         shutil.copyfile(src, tmp)
         with h5py.File(tmp, "r+") as f:
-            for name in tqdm(names, desc="encoding", unit="demo", disable=not progress):
+            for name in progress_bar(names, desc="encoding", unit="demo", disable=not progress):
                 g = f["data"][name]
                 images = g["obs"][image][()]
                 codes = _encode(encoder, images)

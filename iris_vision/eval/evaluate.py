@@ -12,18 +12,17 @@ replayed dataset frame has) and encoded by the checkpoint's landmark encoder int
 (B, 32). `--obs image_proprio` policies get those landmarks and, beside them, the robot's
 proprioception keys from the environment's step observation, as low-dim policies get their keys.
 
-Workers are spawned processes, each with its own environments and GL context. The parent hands
-one group at a time to an idle worker and so always knows what each worker is running: if a worker
-dies (segfault, OOM kill), that group's episodes are recorded with an error, a new worker takes
-its place, and the evaluation goes on. So it goes for a worker that sends nothing for
-`hang_timeout_s` (it reports progress every PROGRESS_EVERY steps), which is killed, and for an
-exception inside an episode. An error is never a success and never silently dropped (metrics count `errors`).
+Workers are spawned processes (iris_vision.workers.TaskPool), each with its own environments and
+GL context. The parent hands one group at a time to an idle worker and so always knows what each
+worker is running: if a worker dies (segfault, OOM kill), that group's episodes are recorded with
+an error, a new worker takes its place, and the evaluation goes on. So it goes for a worker that
+sends nothing for `hang_timeout_s` (it reports progress every PROGRESS_EVERY steps), which is
+killed, and for an exception inside an episode. An error is never a success and never silently dropped (metrics count `errors`).
+An interruption (iris_vision.interrupts: SIGINT, SIGTERM) kills the workers before it goes on.
 """
 
 from __future__ import annotations
 
-import multiprocessing as mp
-import multiprocessing.connection
 import os
 import time
 import traceback
@@ -33,6 +32,7 @@ from typing import Any, Callable, Union
 
 import numpy as np
 
+from iris_vision import interrupts
 from iris_vision.envs.graph_reach import ENV_TYPE as GRAPH_REACH_TYPE
 from iris_vision.eval.metrics import EpisodeResult, summarize
 
@@ -309,7 +309,10 @@ def _error_results(items: list[tuple[int, int]], why: str) -> list[EpisodeResult
     return [EpisodeResult(index, seed, False, 0, 0.0, error=why) for index, seed in items]
 
 
-def _worker_main(source: PolicySource, env_args: dict, cfg: EvalConfig, horizon: int, backend: str, conn) -> None:
+_runner: dict = {}  # in a worker process: its _Runner and its progress report function
+
+
+def _init_worker(source: PolicySource, env_args: dict, cfg: EvalConfig, horizon: int, backend: str, report) -> Callable:
     # One thread each: the parallelism is the worker processes (oversubscribed cores run ~3x slower).
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     cores = (os.cpu_count() or 1) // max(cfg.workers, 1)
@@ -320,73 +323,27 @@ def _worker_main(source: PolicySource, env_args: dict, cfg: EvalConfig, horizon:
     import torch
 
     torch.set_num_threads(1)
+    runner = _Runner(source, env_args, cfg, horizon)
+    runner.ensure_envs(1)
+    _runner.update(runner=runner, report=report)
+    return runner.close_envs
+
+
+def _run_in_worker(items: list[tuple[int, int]]) -> tuple:
+    """One group in a worker: (results, traces, sheet rows, traceback or None); an exception inside
+    an episode makes the group's results errors, not the worker's end."""
+    runner = _runner["runner"]
     try:
-        runner = _Runner(source, env_args, cfg, horizon)
-        runner.ensure_envs(1)
-    except Exception:
-        conn.send(("fatal", traceback.format_exc()))
-        return
-    conn.send(("ready",))
-    while (task := conn.recv()) is not None:
-        gid, items = task
-        try:
-            results, traces, sheet = runner.run(items, lambda k: conn.send(("steps", k)))
-        except Exception as e:
-            conn.send(("done", gid, _error_results(items, f"{type(e).__name__}: {e}"), {}, {}, traceback.format_exc()))
-            runner.close_envs()  # an env that raised may be in any state: start the next group on fresh ones
-            continue
-        conn.send(("done", gid, results, traces, sheet, None))
-    runner.close_envs()
-
-
-class _Pool:
-    """Spawned workers, each with its own pipe: the parent knows which group each one holds, and a
-    worker killed mid-write can only break its own pipe (a shared queue's lock would die with it)."""
-
-    def __init__(self, n: int, args: tuple):
-        self.ctx = mp.get_context("spawn")  # a forked child would inherit the parent's GL state
-        self.args = args
-        self.procs: dict[Any, Any] = {}  # parent end of the pipe -> process
-        for _ in range(n):
-            self.spawn()
-
-    def spawn(self):
-        parent, child = self.ctx.Pipe()
-        proc = self.ctx.Process(target=_worker_main, args=(*self.args, child), daemon=True)
-        proc.start()
-        child.close()
-        self.procs[parent] = proc
-        return parent
-
-    def wait(self, timeout: float) -> list:
-        """Pipes with a message or at EOF (their worker exited)."""
-        return mp.connection.wait(list(self.procs), timeout)
-
-    def retire(self, conn, kill: bool = False) -> int | None:
-        proc = self.procs.pop(conn)
-        conn.close()
-        if kill:
-            proc.kill()
-        proc.join(timeout=5)
-        return proc.exitcode
-
-    def close(self) -> None:
-        for conn, proc in self.procs.items():
-            try:
-                conn.send(None)
-            except OSError:
-                pass
-        for proc in self.procs.values():
-            proc.join(timeout=10)
-            if proc.is_alive():
-                proc.terminate()
+        return (*runner.run(items, _runner["report"]), None)
+    except Exception as e:  # noqa: BLE001 - whatever an episode raises is recorded in its results
+        runner.close_envs()  # an env that raised may be in any state: start the next group on fresh ones
+        return _error_results(items, f"{type(e).__name__}: {e}"), {}, {}, traceback.format_exc()
 
 
 def evaluate(source: PolicySource, cfg: EvalConfig = EvalConfig(), env_args: dict | None = None) -> Evaluation:
     """Evaluate a checkpoint (or a policy factory) on episodes seed .. seed + episodes - 1."""
-    from tqdm import tqdm
-
     from iris_vision.gl_backend import select_backend
+    from landmark.progress import progress_bar
 
     backend = select_backend(cfg.backend)  # probed once here; workers reuse it
     policy = load_source(source)  # early, clear errors (and the env_args and spec) before any worker starts
@@ -401,7 +358,7 @@ def evaluate(source: PolicySource, cfg: EvalConfig = EvalConfig(), env_args: dic
         cfg = replace(cfg, out=str(Path(cfg.out).resolve()))
     seeds = [(i, cfg.seed + i) for i in range(cfg.episodes)]
     groups = [seeds[k:k + cfg.num_envs] for k in range(0, len(seeds), max(1, cfg.num_envs))]
-    bar = tqdm(total=cfg.episodes, unit="ep", desc="evaluate", disable=not cfg.progress, smoothing=0.05)
+    bar = progress_bar(total=cfg.episodes, unit="ep", desc="evaluate", disable=not cfg.progress, smoothing=0.05)
     done: dict[int, tuple] = {}
     start = time.perf_counter()
     steps = [0]
@@ -409,13 +366,15 @@ def evaluate(source: PolicySource, cfg: EvalConfig = EvalConfig(), env_args: dic
     def tick(k: int) -> None:
         steps[0] += k
         bar.set_postfix_str(f"{steps[0] / (time.perf_counter() - start):.0f} steps/s", refresh=False)
+        interrupts.check()  # inside training (signals deferred), an in-process evaluation stops here
 
     def finish(gid: int, results, traces, sheet) -> None:
         done[gid] = (results, traces, sheet)
-        bar.update(len(results))
         ok = sum(r.success for g in done.values() for r in g[0])
         errors = sum(r.error is not None for g in done.values() for r in g[0])
-        bar.set_postfix_str(f"{ok} ok, {errors} errors, {steps[0] / (time.perf_counter() - start):.0f} steps/s")
+        # no refresh here: update() redraws, within the bar's rate limit off a terminal
+        bar.set_postfix_str(f"{ok} ok, {errors} errors, {steps[0] / (time.perf_counter() - start):.0f} steps/s", refresh=False)
+        bar.update(len(results))
 
     try:
         if cfg.workers == 0:
@@ -441,69 +400,27 @@ def evaluate(source: PolicySource, cfg: EvalConfig = EvalConfig(), env_args: dic
 
 
 def _run_pool(source, env_args, cfg: EvalConfig, horizon: int, backend: str, groups: list, finish, tick) -> None:
-    pool = _Pool(min(cfg.workers, len(groups)), (source, env_args, cfg, horizon, backend))
-    todo = list(range(len(groups)))
-    holds: dict[Any, int | None] = {conn: None for conn in pool.procs}  # worker pipe -> group it runs
-    heard = {conn: time.monotonic() for conn in pool.procs}  # worker pipe -> when it last sent anything
-    idle_deaths = 0
-
-    def assign(conn) -> None:
-        if not todo:  # nothing left for it: let it go, so that only starting or busy workers are watched
-            conn.send(None)
-            del holds[conn], heard[conn]
-            pool.retire(conn)
-            return
-        holds[conn] = todo.pop(0)
-        conn.send((holds[conn], groups[holds[conn]]))
-
-    def lost(conn, why: str, kill: bool = False) -> None:
-        """A worker that died or hung: its group ends in errors and a replacement takes its place."""
-        nonlocal idle_deaths
-        gid = holds.pop(conn)
-        heard.pop(conn)
-        code = pool.retire(conn, kill)
-        if gid is None:
-            idle_deaths += 1
-            if idle_deaths > 2:
-                raise EvaluationError(f"evaluation workers keep failing before running an episode ({why}, exit code {code})")
-        else:
-            finish(gid, _error_results(groups[gid], f"worker process {why} (exit code {code}) during this episode's group"), {}, {})
-        if todo:
-            new = pool.spawn()
-            holds[new], heard[new] = None, time.monotonic()
+    """The groups in worker processes (iris_vision.workers): a worker that dies or hangs costs its
+    group (its episodes become errors) and a new worker takes the next group."""
+    from iris_vision.workers import Lost, TaskPool, WorkerError
 
     try:
-        while todo or any(g is not None for g in holds.values()):
-            for conn in pool.wait(timeout=1.0):
-                try:
-                    msg = conn.recv()
-                except (EOFError, OSError):  # the worker is gone
-                    lost(conn, "died")
+        with TaskPool(min(cfg.workers, len(groups)), _init_worker, (source, env_args, cfg, horizon, backend), _run_in_worker,
+                      what="evaluation", redo=False, hang_timeout_s=cfg.hang_timeout_s, startup_s=STARTUP_S,
+                      on_progress=tick) as pool:
+            for gid, items in enumerate(groups):
+                pool.submit(gid, (items,))
+            while pool.pending:
+                gid, out = pool.next_result()
+                if isinstance(out, Lost):
+                    finish(gid, _error_results(groups[gid], f"worker process {out.why} during this episode's group"), {}, {})
                     continue
-                heard[conn] = time.monotonic()
-                if msg[0] == "fatal":
-                    raise EvaluationError(f"evaluation worker could not start:\n{msg[1]}")
-                if msg[0] == "steps":
-                    tick(msg[1])
-                elif msg[0] == "ready":
-                    assign(conn)
-                elif msg[0] == "done":
-                    gid, results, traces, sheet, tb = msg[1:]
-                    if tb:
-                        print(f"\nepisodes {[r.index for r in results]} raised:\n{tb}", flush=True)
-                    finish(gid, results, traces, sheet)
-                    assign(conn)
-            if cfg.hang_timeout_s:
-                now = time.monotonic()
-                for conn in [c for c in holds if now - heard[c] > _silence_limit(cfg, holds[c])]:
-                    lost(conn, f"hung (silent for {now - heard[conn]:.0f} s, hang_timeout_s {cfg.hang_timeout_s:g})", kill=True)
-    finally:
-        pool.close()
-
-
-def _silence_limit(cfg: EvalConfig, gid: int | None) -> float:
-    """How long a worker may stay silent: hang_timeout_s while it runs a group, at least STARTUP_S before."""
-    return cfg.hang_timeout_s if gid is not None else max(cfg.hang_timeout_s, STARTUP_S)
+                results, traces, sheet, tb = out
+                if tb:
+                    print(f"\nepisodes {[r.index for r in results]} raised:\n{tb}", flush=True)
+                finish(gid, results, traces, sheet)
+    except WorkerError as e:
+        raise EvaluationError(str(e)) from None
 
 
 # ------------------------------------------------------------------------------------------------

@@ -24,12 +24,22 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
+import sys
 from dataclasses import replace
 from pathlib import Path
 
 import yaml
 
-from iris_vision.eval.evaluate import EvalConfig, checkpoint_evaluator, evaluate, load_eval_config, write_outputs
+from iris_vision.eval.evaluate import (
+    EvalConfig,
+    Evaluation,
+    EvaluationError,
+    checkpoint_evaluator,
+    evaluate,
+    load_eval_config,
+    write_outputs,
+)
 from iris_vision.eval.metrics import one_line
 from iris_vision.eval.report import subset_dir
 from landmark.checkpoints import load_checkpoint
@@ -41,6 +51,7 @@ REQUIRED = ("name", "dataset", "algos", "seeds", "subsets")
 # so no test of up to 4000 episodes reaches them.
 TRAIN_EVAL_SEED = 5000
 SELECT_RULES = ("final", "best")
+ERRORS_DIR = "final_errors"  # RUN/<subset>/<algo>/seed_<s>/final_errors/: a final evaluation that had errors
 DEFAULTS = {"obs": "low_dim", "landmark_ckpt": None, "train_config": [], "train_overrides": [], "eval_every": 0,
             "select": "final", "train_eval": {"seed": TRAIN_EVAL_SEED}, "final_eval": {}}
 
@@ -142,23 +153,41 @@ def run_one(cfg: dict, subset: str | None, algo: str, seed: int, run_dir: Path, 
         overrides = [*cfg["train_overrides"], f"train.seed={seed}", f"train.eval_every={int(cfg['eval_every'])}",
                      "data.filter_key=" + ("null" if subset in (None, "none", "all") else subset)]
         train_cfg = load_config(algo, cfg["train_config"], overrides)
-        resume = (run_dir / "checkpoints" / "last.ckpt").exists()
-        if not resume and (run_dir / "config.yaml").exists():
-            (run_dir / "config.yaml").unlink()  # a start that died before its first checkpoint: start it again
+        resume = (run_dir / "checkpoints" / "last.ckpt").exists()  # train() restarts a start that saved no checkpoint
         scorer = checkpoint_evaluator(_eval_config(cfg["train_eval"], progress=False, obs=cfg["obs"])) if cfg["eval_every"] else None
         train(train_cfg, cfg["dataset"], run_dir, obs_mode=cfg["obs"], landmark_ckpt=cfg["landmark_ckpt"], resume=resume,
               evaluate=scorer, progress=progress)
     ckpt = selected_checkpoint(cfg, run_dir)
     # obs: a run directory's checkpoint from another observation mode is an error, not a silently mixed table
     ev = evaluate(str(ckpt), _eval_config(cfg["final_eval"], out=str(final), progress=progress, obs=cfg["obs"]))
+    _refuse_errors(ev, run_dir, ckpt)
     write_outputs(ev, final, {"checkpoint": str(ckpt), "select": cfg["select"], "checkpoint_step": checkpoint_step(ckpt),
                               "algo": algo, "seed": seed, "subset": subset_dir(subset), "horizon": ev.horizon})
     print(f"{subset_dir(subset)}/{algo}/seed_{seed}: {one_line(ev.metrics)}", flush=True)
     return ev.metrics
 
 
+class RunErrors(EvaluationError):
+    """Final evaluations with episodes that ended in an error: those runs are not finished."""
+
+
+def _refuse_errors(ev: Evaluation, run_dir: Path, ckpt: Path) -> None:
+    """An episode that raised or lost its worker measured nothing, so an evaluation with errors is
+    not the run's result: its records go to ERRORS_DIR (to read), final/metrics.json is not written,
+    and a rerun evaluates the run again instead of skipping it as finished."""
+    errors = [e for e in ev.episodes if e.error is not None]
+    if not errors:
+        shutil.rmtree(run_dir / ERRORS_DIR, ignore_errors=True)  # an earlier failed try's records
+        return
+    path = write_outputs(ev, run_dir / ERRORS_DIR, {"checkpoint": str(ckpt)})
+    raise RunErrors(f"{run_dir}: {len(errors)} of {len(ev.episodes)} final-evaluation episodes ended in an error "
+                    f"(episode {errors[0].index}: {errors[0].error}); records in {path}; not recorded as finished, "
+                    "so a rerun evaluates it again")
+
+
 def run_experiment(cfg: dict, out: str | os.PathLike, progress: bool = True) -> Path:
-    """Every (subset, algo, seed) of `cfg` under `out`; refuses a directory that holds another experiment."""
+    """Every (subset, algo, seed) of `cfg` under `out`; refuses a directory that holds another experiment.
+    A run whose final evaluation had errors does not stop the others; RunErrors names them at the end."""
     out = Path(out)
     saved = out / "experiment.yaml"
     if saved.exists():
@@ -169,8 +198,16 @@ def run_experiment(cfg: dict, out: str | os.PathLike, progress: bool = True) -> 
                              "or rerun with the same config to resume it")
     else:
         save_config(cfg, saved)
+    failed = []
     for subset in cfg["subsets"]:
         for algo in cfg["algos"]:
             for seed in cfg["seeds"]:
-                run_one(cfg, subset, algo, int(seed), out / subset_dir(subset) / algo / f"seed_{seed}", progress)
+                try:
+                    run_one(cfg, subset, algo, int(seed), out / subset_dir(subset) / algo / f"seed_{seed}", progress)
+                except RunErrors as e:
+                    print(f"error: {e}", file=sys.stderr, flush=True)
+                    failed.append(f"{subset_dir(subset)}/{algo}/seed_{seed}")
+    if failed:
+        raise RunErrors(f"{len(failed)} run(s) not finished, their final evaluations had errors: {', '.join(failed)}; "
+                        f"fix the cause and rerun (python scripts/make_report.py {out} reports the finished ones)")
     return out

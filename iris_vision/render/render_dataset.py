@@ -5,14 +5,14 @@ Each worker process keeps one environment and one GL context for its whole life
 demo's frames are saved, compressed, to `OUT.parts/<demo>.h5` under a temporary name and renamed, so an
 interrupted run (Ctrl-C, kill -9) redoes no finished demo; when all demos are done the output
 file is assembled under `OUT.partial` and renamed to OUT. The input file is only ever read.
+Workers run in an iris_vision.workers.TaskPool: a worker that dies or hangs is replaced and its
+demo rendered again, so a lost worker never leaves the run waiting.
 """
 
 from __future__ import annotations
 
 import json
-import multiprocessing as mp
 import os
-import queue
 import shutil
 import sys
 import time
@@ -28,6 +28,7 @@ from iris_vision.envs.checks import load_demo_model, make_env
 from iris_vision.render.renderer import RenderSpec
 
 PROGRESS_EVERY = 10  # frames between progress ticks from a worker
+HANG_TIMEOUT_S = 600.0  # a worker silent this long (ten frames take well under a second) is killed; its demo is redone
 
 
 @dataclass
@@ -94,7 +95,7 @@ def _render_demo(name: str, out_dir: str) -> tuple[str, int, int]:
         env.set_state(state)
         frames[t] = env.render()
         if _worker["progress"] is not None and (t + 1) % PROGRESS_EVERY == 0:
-            _worker["progress"].put(PROGRESS_EVERY)
+            _worker["progress"](PROGRESS_EVERY)
     arrays = {"obs": frames}
     if has_next:
         # next_obs[t] is obs[t+1]; the last is the state after the last action: the demo's recorded
@@ -107,7 +108,7 @@ def _render_demo(name: str, out_dir: str) -> tuple[str, int, int]:
             env.step(actions[-1])
         arrays["next_obs"] = np.concatenate([frames[1:], env.render()[None]], axis=0)
     if _worker["progress"] is not None:
-        _worker["progress"].put(len(states) % PROGRESS_EVERY)
+        _worker["progress"](len(states) % PROGRESS_EVERY)
     # Compressed here, in parallel; assembly then copies the compressed chunks as they are.
     final = Path(out_dir) / f"{name}.h5"
     # The pid in the temporary name: a replacement worker redoing this demo never shares a file with this one.
@@ -193,36 +194,29 @@ def _render_dataset(src: Path, out: Path, spec: RenderSpec, workers: int, backen
 
 
 def _progress_bar(initial: int, total: int, enabled: bool):
-    from tqdm import tqdm
+    from landmark.progress import progress_bar
 
-    return tqdm(total=total, initial=initial, unit="frame", desc="render", disable=not enabled, smoothing=0.1)
+    return progress_bar(total=total, initial=initial, unit="frame", desc="render", disable=not enabled, smoothing=0.1)
 
 
 def _render_in_pool(src: Path, parts: Path, spec: RenderSpec, backend: str, todo: list[str], workers: int, bar) -> int:
-    # Spawned, not forked: a forked child would inherit the parent's GL/EGL state.
-    ctx = mp.get_context("spawn")
-    ticks = ctx.Queue()
+    """Render `todo` in worker processes. A worker that dies (GL segfault, OOM kill) or hangs costs
+    nothing finished: its demo is rendered again by a new worker (the frames are the same), and a
+    demo that loses its worker twice ends the run with WorkerError instead of waiting forever."""
+    from iris_vision.workers import TaskPool
+
     # llvmpipe rasteriser threads per worker; with a core or less each, 0 (rasterise in the calling
     # thread) measured ~3 % faster than 1, which oversubscribes the cores.
     cores = (os.cpu_count() or 1) // workers
     threads = cores if cores > 1 else 0
     rerenders = 0
-    with ctx.Pool(workers, initializer=_init_worker, initargs=(str(src), spec, backend, threads, ticks)) as pool:
-        pending = [pool.apply_async(_render_demo, (n, str(parts))) for n in todo]
-        while pending:
-            try:
-                bar.update(ticks.get(timeout=0.2))
-            except queue.Empty:
-                pass
-            for job in [j for j in pending if j.ready()]:
-                pending.remove(job)
-                _, _, rr = job.get()  # re-raises a worker's exception here
-                rerenders += rr
-        while True:
-            try:
-                bar.update(ticks.get_nowait())
-            except queue.Empty:
-                break
+    with TaskPool(workers, _init_worker, (str(src), spec, backend, threads), _render_demo, what="render",
+                  hang_timeout_s=HANG_TIMEOUT_S, on_progress=bar.update) as pool:
+        for name in todo:
+            pool.submit(name, (name, str(parts)))
+        while pool.pending:
+            _, (_, _, rr) = pool.next_result()
+            rerenders += rr
     return rerenders
 
 

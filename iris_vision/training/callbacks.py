@@ -1,4 +1,5 @@
-"""Trainer plumbing: checkpoints written under a temporary name, and a periodic evaluator hook."""
+"""Trainer plumbing: checkpoints written under a temporary name, a periodic evaluator hook, and a
+stop at the first step boundary after SIGINT/SIGTERM."""
 
 from __future__ import annotations
 
@@ -8,7 +9,9 @@ from pathlib import Path
 from typing import Any, Callable
 
 import lightning as L
+from lightning.pytorch.utilities.exceptions import SIGTERMException
 
+from iris_vision import interrupts
 from iris_vision.data.files import atomic_output
 from landmark.checkpoints import WeightsOnlyCheckpointIO
 
@@ -63,3 +66,23 @@ class EvalCallback(L.Callback):
     def load_state_dict(self, state_dict: dict[str, Any]) -> None:
         self.best, self.best_step = state_dict["best"], state_dict["best_step"]
         self.history = list(state_dict["history"])
+
+
+class SaveOnInterrupt(L.Callback):
+    """Under interrupts.deferred(): at the first step boundary after SIGINT or SIGTERM, save `last`
+    (what --resume continues from) and raise Interrupted, so that no step is lost or half-saved.
+    Lightning's own SIGTERM stop (SIGTERMException, raised once a step's callbacks are done) saves
+    it too. Put it before EvalCallback: an interruption inside a training-time evaluation saves
+    nothing, so that the resumed run evaluates that checkpoint again rather than skipping it."""
+
+    def __init__(self, last: str | os.PathLike):
+        self.last = Path(last)
+
+    def on_train_batch_end(self, trainer: L.Trainer, pl_module: L.LightningModule, outputs, batch, batch_idx: int) -> None:
+        if interrupts.pending():
+            trainer.save_checkpoint(self.last)
+            interrupts.check()
+
+    def on_exception(self, trainer: L.Trainer, pl_module: L.LightningModule, exception: BaseException) -> None:
+        if isinstance(exception, SIGTERMException):
+            trainer.save_checkpoint(self.last)

@@ -10,24 +10,29 @@
 from __future__ import annotations
 
 import os
+import signal
+import sys
 import warnings
 from pathlib import Path
 
 import lightning as L
 import torch
-from lightning.pytorch.callbacks import ModelCheckpoint, TQDMProgressBar
+from lightning.pytorch.callbacks import ModelCheckpoint
 from lightning.pytorch.loggers import CSVLogger
+from lightning.pytorch.utilities.exceptions import SIGTERMException
 
+from iris_vision import interrupts
 from iris_vision.algos import PolicyModule, algo_class
 from iris_vision.algos.base import check_encoder_blob
 from iris_vision.data.files import check_new_output, output_lock
 from iris_vision.data.robomimic_hdf5 import DatasetError, open_dataset
 from iris_vision.data.sequence import IMAGE_MODES, DataConfig, ObsSpec, SequenceDataModule
 from iris_vision.envs.checks import check_action_width, check_frames_upright
-from iris_vision.training.callbacks import AtomicCheckpointIO, EvalCallback, Evaluate
+from iris_vision.training.callbacks import AtomicCheckpointIO, EvalCallback, Evaluate, SaveOnInterrupt
 from landmark.checkpoints import CheckpointError, load_checkpoint
 from landmark.config import save_config
 from landmark.encoder import file_sha256
+from landmark.progress import lightning_progress
 
 RESUME_FIX = ("resume from an earlier checkpoint (copy checkpoints/step_<k>.ckpt over checkpoints/last.ckpt), "
               "or start a fresh run in another --out")
@@ -100,9 +105,14 @@ def _train(cfg: dict, dataset: str | os.PathLike, out: Path, obs_mode: str, land
            resume: bool, evaluate: Evaluate | None, progress: bool, extra_callbacks: list[L.Callback]) -> PolicyModule:
     landmark_ckpt = None if landmark_ckpt is None else str(landmark_ckpt)  # a str in the hparams: weights_only loads refuse Paths
     last = out / "checkpoints" / "last.ckpt"
-    if resume and not last.exists():
+    if (out / "config.yaml").exists() and not _has_progress(out):
+        # A start that died before its first checkpoint (kill -9, OOM) left its config and no step:
+        # nothing to resume and nothing to keep, so a rerun, with or without --resume, starts it again.
+        print(f"{out}: the earlier start saved no checkpoint; starting the run again from step 0", file=sys.stderr)
+        resume = False
+    elif resume and not last.exists():
         raise FileNotFoundError(f"{last}: nothing to resume (no last checkpoint); start without --resume")
-    if not resume and (out / "config.yaml").exists():
+    elif not resume and (out / "config.yaml").exists():
         raise FileExistsError(f"{out} already holds a run; pass --resume to continue it, or choose another --out")
     # Read (weights-only) before the data load, so that a bad last.ckpt fails at once; compared below.
     resumed = load_checkpoint(last, "resume checkpoint", RESUME_FIX) if resume else None
@@ -139,12 +149,12 @@ def _train(cfg: dict, dataset: str | os.PathLike, out: Path, obs_mode: str, land
     save_config(cfg, out / "config.yaml")
 
     callbacks: list[L.Callback] = [
+        SaveOnInterrupt(last),  # first: a signal stops training before a long training-time evaluation starts
         ModelCheckpoint(dirpath=out / "checkpoints", filename="step_{step}", every_n_train_steps=int(t["ckpt_every"]),
                         save_top_k=-1, save_last=True, auto_insert_metric_name=False),
         *extra_callbacks,
     ]
-    if progress:
-        callbacks.append(TQDMProgressBar(refresh_rate=max(1, int(t["log_every"]))))
+    callbacks += lightning_progress(progress, refresh_rate=max(1, int(t["log_every"])))  # a line per 30 s in a log file
     if int(t["eval_every"]) > 0:
         callbacks.append(EvalCallback(evaluate or rollout_evaluator(cfg), int(t["eval_every"]), out / "eval"))
     # Checkpoints hold the state after each step, which is what resuming needs.
@@ -155,10 +165,18 @@ def _train(cfg: dict, dataset: str | os.PathLike, out: Path, obs_mode: str, land
         plugins=[AtomicCheckpointIO()], enable_progress_bar=progress, enable_model_summary=False,
         num_sanity_val_steps=0, limit_val_batches=0,
     )
-    # Lightning reads last.ckpt through AtomicCheckpointIO, weights-only whatever this says; said anyway.
-    trainer.fit(model, datamodule=dm, ckpt_path=str(last) if resume else None, weights_only=True)
-    if trainer.interrupted:  # keep what was learnt; --resume continues from here
-        trainer.save_checkpoint(last)
-    else:
-        trainer.save_checkpoint(out / "policy.ckpt")
+    try:
+        # SIGINT/SIGTERM wait for the end of the step: SaveOnInterrupt saves last.ckpt there and raises
+        # Interrupted, which --resume continues from. A signal after the last step stops after policy.ckpt.
+        with interrupts.deferred():
+            # Lightning reads last.ckpt through AtomicCheckpointIO, weights-only whatever this says; said anyway.
+            trainer.fit(model, datamodule=dm, ckpt_path=str(last) if resume else None, weights_only=True)
+            trainer.save_checkpoint(out / "policy.ckpt")
+    except SIGTERMException:  # Lightning's own stop on SIGTERM (SaveOnInterrupt saved last.ckpt): say interrupted
+        raise interrupts.Interrupted(signal.SIGTERM) from None
     return model
+
+
+def _has_progress(out: Path) -> bool:
+    """Whether a run directory holds any checkpoint: one to resume, or the finished policy."""
+    return (out / "policy.ckpt").exists() or any((out / "checkpoints").glob("*.ckpt"))
