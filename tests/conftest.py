@@ -14,6 +14,10 @@ from iris_vision.gl_backend import ensure_backend  # noqa: E402
 
 ensure_backend()
 
+# Lightning (through torch's triton) segfaults when first imported after this process has rendered
+# with GL; tests render in-process and train landmarks in-process, so import it before any frame.
+import lightning  # noqa: E402, F401
+
 
 def sha256(path: os.PathLike) -> str:
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()
