@@ -29,9 +29,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--fit", action="store_true")
     args = p.parse_args(argv)
 
-    from iris_vision.render.cameras import fit_front_camera, pixels_per_cm, project, with_camera, workspace_points
+    from iris_vision.render.cameras import fit_front_camera, pixels_per_cm, project, with_camera, workspace_points  # noqa: I001
 
-    import mujoco
+    import mujoco  # after iris_vision, which picks the off-screen GL backend mujoco binds to
 
     with h5py.File(args.dataset, "r") as f:
         env_name = json.loads(f["data"].attrs["env_args"])["env_name"]

@@ -25,9 +25,11 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--dataset", required=True, help="input robomimic-layout HDF5 with states and model_file")
     p.add_argument("--out", required=True, help="output HDF5 (written as OUT.partial, renamed when complete)")
-    p.add_argument("--camera", default=None, help="camera (default frontview; frontview_framed: raised and zoomed on the task's workspace)")
+    p.add_argument("--camera", default=None,
+                   help="camera (default frontview; frontview_framed: looks down 30 degrees at the gripper's work area)")
     p.add_argument("--size", type=int, default=None, help="frame side in pixels (default 128)")
-    p.add_argument("--landmark-ckpt", default=None, help="render what this landmark checkpoint reads: its camera and size")
+    p.add_argument("--landmark-ckpt", default=None,
+                   help="render what this landmark checkpoint reads: its camera and size")
     p.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="render processes (default: one per core)")
     p.add_argument("--backend", default="auto", choices=["auto", "egl", "osmesa"])
     p.add_argument("--full-meshes", action="store_true", help="render the original visual meshes (slower; no simplification)")

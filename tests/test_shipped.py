@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 import torch
-
 from conftest import ROOT
+
 from iris_vision.envs.robosuite_env import RobosuiteEnv, make_env_args
 from iris_vision.render.renderer import RenderSpec
 from landmark import LandmarkEncoder
