@@ -70,8 +70,13 @@ def with_camera(xml: str, env_name: str, camera: str) -> str:
 def project(model: mujoco.MjModel, data: mujoco.MjData, camera: str, points: np.ndarray, size: int) -> np.ndarray:
     """(N, 3) world points -> (N, 2) pixel coordinates (column, row) in an upright size x size frame."""
     cam = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, camera)
-    rel = (np.atleast_2d(points) - data.cam_xpos[cam]) @ data.cam_xmat[cam].reshape(3, 3)  # x right, y up, -z ahead
-    focal = (size / 2) / np.tan(np.radians(model.cam_fovy[cam]) / 2)
+    rel = (np.atleast_2d(points) - data.cam_xpos[cam]) @ data.cam_xmat[cam].reshape(3, 3)
+    return _pinhole(rel, model.cam_fovy[cam], size)
+
+
+def _pinhole(rel: np.ndarray, fovy: float, size: int) -> np.ndarray:
+    """Camera-frame points (x right, y up, looking along -z) -> upright pixel coordinates (column, row)."""
+    focal = (size / 2) / np.tan(np.radians(fovy) / 2)
     return size / 2 + focal * np.stack([rel[:, 0], -rel[:, 1]], 1) / -rel[:, 2:]
 
 
@@ -113,7 +118,7 @@ def fit_front_camera(points: np.ndarray, aim: np.ndarray, elevation_deg: float =
     narrow, wide = 5.0, 120.0
     for _ in range(30):
         fovy = (narrow + wide) / 2
-        uv = size / 2 + (size / 2) / np.tan(np.radians(fovy) / 2) * rel[:, :2] / -rel[:, 2:]
+        uv = _pinhole(rel, fovy, size)
         inside = (uv.min() >= margin_px) and (uv.max() <= size - margin_px)
         narrow, wide = (narrow, fovy) if inside else (fovy, wide)
     return CameraPose(tuple(pos.round(3)), tuple(np.concatenate([rot[:, 0], rot[:, 1]]).round(4)), round(wide, 1))
