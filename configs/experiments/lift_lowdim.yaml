@@ -4,8 +4,8 @@
 name: lift_lowdim
 dataset: data/lift.hdf5               # scripts/collect_demos.py --task lift (137 scripted demos)
 obs: low_dim
-algos: [iris, bc_rnn]
-seeds: [0]
+algos: [iris, bc_rnn, bcq]
+seeds: [0, 1, 2]
 subsets: [train]
 train_config: [configs/experiments/lift_small_train.yaml]
 train_overrides: [train.max_steps=12000, train.ckpt_every=3000]

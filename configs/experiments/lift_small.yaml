@@ -1,15 +1,18 @@
-# Lift from images, small enough for this 2-core CPU: IRIS and BC-RNN on 16 landmarks (32-D) of
-# live-rendered 128x128 frames, 1 seed. Needs the frames (scripts/render_images.py) and a landmark
-# encoder (scripts/pretrain_landmarks.py). 12k steps (~10 min per algorithm on one thread), then 50
-# rollouts rendered live.
-#   python scripts/run_experiment.py --config configs/experiments/lift_small.yaml [--set seeds=[0,1,2]]
+# Lift from images (Table I, docs/results.md), small enough for this 2-core CPU: IRIS, BC-RNN and
+# IRIS-no-Q on 16 landmarks (32-D) of live-rendered 128x128 frontview_framed frames, 3 seeds. Needs the
+# landmarks stored in the data (the shipped encoder results/landmarks/lift.ckpt):
+#   python scripts/render_images.py --dataset data/lift.hdf5 --out data/lift_framed.hdf5 --camera frontview_framed
+#   python scripts/encode_landmarks.py --ckpt results/landmarks/lift.ckpt --dataset data/lift_framed.hdf5 --out data/lift_framed_landmarks.hdf5
+#   python scripts/run_experiment.py --config configs/experiments/lift_small.yaml
+# With proprioception: --set obs=image_proprio --set "algos=[iris,bc_rnn]" --out runs/experiments/lift_small_proprio
+# 12k steps (~10 min per algorithm on one thread), then 50 rollouts rendered live per seed.
 # Dataset-size study: --set "subsets=[train,best_50,best_10]".
 name: lift_small
-dataset: data/lift_images.hdf5
+dataset: data/lift_framed_landmarks.hdf5
 obs: image                            # landmarks only; image_proprio adds eef pose and gripper (41-D); low_dim
-landmark_ckpt: runs/landmarks/lift/landmarks.ckpt
-algos: [iris, bc_rnn]
-seeds: [0]
+landmark_ckpt: results/landmarks/lift.ckpt
+algos: [iris, bc_rnn, iris_no_q]
+seeds: [0, 1, 2]
 subsets: [train]
 train_config: [configs/experiments/lift_small_train.yaml]
 train_overrides: [train.max_steps=12000, train.ckpt_every=3000]

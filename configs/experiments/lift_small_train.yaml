@@ -14,3 +14,10 @@ algos:
     critic: {hidden: [256, 256], value_action_samples: 20, n_step: 10, tau: 0.05}
   bc_rnn:
     actor: {lstm_hidden: 128, lstm_layers: 2, lr: 1.0e-3}
+  iris_no_q:              # IRIS's goal cVAE and actor, without the value
+    actor: {lstm_hidden: 128, lstm_layers: 2, lr: 1.0e-3}
+    goal: {latent_dim: 8, hidden: [256, 256], lr: 1.0e-3, residual: true}
+  bcq:                    # IRIS's critic settings, so the state rows compare the algorithms, not the backups
+    actor: {hidden: [256, 256]}
+    action_vae: {hidden: [256, 256]}
+    critic: {hidden: [256, 256], n_step: 10, tau: 0.05}
