@@ -63,7 +63,8 @@ def main(argv: list[str] | None = None) -> int:
 
     from iris_vision.data.files import atomic_output, check_new_output
     from iris_vision.data.robomimic_hdf5 import DatasetError
-    from iris_vision.eval.evaluate import HORIZONS_FILE, EvaluationError, evaluate, load_eval_config, write_outputs
+    from iris_vision.eval.config import HORIZONS_FILE, EvaluationError, load_eval_config
+    from iris_vision.eval.evaluate import evaluate, write_outputs
     from iris_vision.eval.metrics import length_text, one_line
     from iris_vision.eval.report import dataset_row
 

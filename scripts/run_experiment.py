@@ -35,7 +35,7 @@ def main(argv: list[str] | None = None) -> int:
     os.environ.setdefault("OMP_NUM_THREADS", "1")
 
     from iris_vision.data.robomimic_hdf5 import DatasetError
-    from iris_vision.eval.evaluate import EvaluationError
+    from iris_vision.eval.config import EvaluationError
     from iris_vision.eval.experiment import RunErrors, load_experiment, run_experiment
     from iris_vision.eval.report import make_report
 

@@ -11,7 +11,8 @@ import pytest
 
 import evaluate as evaluate_script
 from iris_vision.envs.graph_reach import GOAL, make_env_args
-from iris_vision.eval.evaluate import EvalConfig, evaluate, read_traces, write_outputs
+from iris_vision.eval.config import EvalConfig
+from iris_vision.eval.evaluate import evaluate, read_traces, write_outputs
 from iris_vision.eval.metrics import EpisodeResult, episode_return, summarize
 
 
@@ -127,7 +128,7 @@ def test_image_rollout_renders_encodes_and_records(image_iris, rendered_lift_fil
 
     from iris_vision.algos import load_policy
     from iris_vision.envs.robosuite_env import RobosuiteEnv
-    from iris_vision.eval.evaluate import current_goal
+    from iris_vision.eval.rollout import current_goal
     from iris_vision.render.renderer import RenderSpec
     from landmark.encoder import LandmarkEncoder
 
@@ -148,7 +149,7 @@ def test_image_rollout_renders_encodes_and_records(image_iris, rendered_lift_fil
     policy, encoder = load_policy(ckpt), LandmarkEncoder.load(lm)
     import h5py
 
-    from iris_vision.eval.evaluate import Observer
+    from iris_vision.eval.rollout import Observer
 
     with h5py.File(rendered_lift_file, "r") as f:
         made = RenderSpec(**json.loads(f["data"].attrs["render_spec"]))
@@ -173,7 +174,8 @@ def test_image_proprio_rollout_adds_the_robot_state_to_live_landmarks(image_iris
     from iris_vision.algos import load_policy
     from iris_vision.data.sequence import PROPRIO_KEYS
     from iris_vision.envs.robosuite_env import RobosuiteEnv
-    from iris_vision.eval.evaluate import EvaluationError, Observer
+    from iris_vision.eval.config import EvaluationError
+    from iris_vision.eval.rollout import Observer
     from iris_vision.training.run import train
 
     _, lm = image_iris
@@ -201,7 +203,7 @@ def test_image_proprio_rollout_adds_the_robot_state_to_live_landmarks(image_iris
 
 
 def test_a_checkpoint_evaluated_in_another_observation_mode_is_a_clear_error(image_iris, tmp_path, capsys):
-    from iris_vision.eval.evaluate import EvaluationError
+    from iris_vision.eval.config import EvaluationError
 
     ckpt, _ = image_iris
     with pytest.raises(EvaluationError, match=r"trained with --obs image \(it observes \['landmarks'\]\) and cannot be "

@@ -1,69 +1,24 @@
-"""Closed-loop evaluation, as the paper scored its models (docs/design.md, Evaluation protocol).
-
-Episode i of an evaluation uses seed `seed + i`, so every model faces the same task instances.
-Episodes run in fixed groups of `num_envs` environments stepped in lockstep (one batched policy
-call per step); group k is always episodes k*num_envs .. and its torch generator is seeded from
-its first episode's seed, so the results do not depend on how many workers share the groups.
-
-Observations are what the policy was trained on, by the observation mode its checkpoint records:
-low-dim state keys, or, for `--obs image` policies, a frame rendered live with the camera/size/
-fast-mesh settings the training frames were made with (`env.render()` gives the same pixels a
-replayed dataset frame has) and encoded by the checkpoint's landmark encoder into `landmarks`
-(B, 32). `--obs image_proprio` policies get those landmarks and, beside them, the robot's
-proprioception keys from the environment's step observation, as low-dim policies get their keys.
-
-Workers are spawned processes (iris_vision.workers.TaskPool), each with its own environments and
-GL context. The parent hands one group at a time to an idle worker and so always knows what each
-worker is running: if a worker dies (segfault, OOM kill), that group's episodes are recorded with
-an error, a new worker takes its place, and the evaluation goes on. So it goes for a worker that
-sends nothing for `hang_timeout_s` (it reports progress every PROGRESS_EVERY steps), which is
-killed, and for an exception inside an episode. An error is never a success and never silently dropped (metrics count `errors`).
-An interruption (iris_vision.interrupts: SIGINT, SIGTERM) kills the workers before it goes on.
+"""Closed-loop evaluation, as the paper scored its models (docs/design.md, Evaluation protocol):
+an evaluation config in, episode results out (iris_vision.eval.rollout runs the episodes,
+iris_vision.eval.pool the worker processes), then the files: metrics.json, traces.npz, the
+contact sheet. An error is never a success and never silently dropped (metrics count `errors`).
 """
 
 from __future__ import annotations
 
 import os
 import time
-import traceback
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any, Callable, Union
+from typing import Callable
 
 import numpy as np
 
 from iris_vision import interrupts
-from iris_vision.envs.graph_reach import ENV_TYPE as GRAPH_REACH_TYPE
+from iris_vision.eval.config import EvalConfig, task_horizon
 from iris_vision.eval.metrics import EpisodeResult, summarize
-
-HORIZONS_FILE = Path(__file__).resolve().parents[2] / "configs" / "eval.yaml"
-PROGRESS_EVERY = 50  # steps between progress messages from a worker (the hang timeout's heartbeat)
-STARTUP_S = 120.0  # at least this long for a worker to load its policy and build its first environment
-MAX_VIDEO_FRAMES = 1000  # longer episodes are subsampled in time (Graph Reach runs ~10^4 steps)
-
-PolicySource = Union[str, os.PathLike, Callable[[], Any]]  # a checkpoint, or a picklable factory
-
-
-class EvaluationError(RuntimeError):
-    """The evaluation cannot run at all (bad checkpoint, missing encoder, env that cannot be built)."""
-
-
-@dataclass
-class EvalConfig:
-    episodes: int = 100
-    seed: int = 1000  # episode i uses seed + i
-    horizon: int | None = None  # None: the task's horizon from configs/eval.yaml
-    workers: int = 1  # processes; 0 runs in this process (no crash isolation)
-    num_envs: int = 10  # episodes stepped in lockstep per group
-    video: int = 0  # record the first `video` episodes (MP4 + contact sheet row)
-    out: str | None = None  # where videos go (the caller writes metrics.json)
-    fast_render: bool | None = None  # None: as the training frames were rendered (the checkpoint's render_spec)
-    max_error_mm: float | None = None
-    precision: str = "32"  # "bf16": the policy acts under bf16 autocast (its MLP/LSTM matmuls; benchmarks/bench_eval.py)
-    obs: str | None = None  # the observation mode the policy must have been trained with; None: whatever its checkpoint says
-    backend: str = "auto"  # OpenGL backend: auto, egl, osmesa
-    hang_timeout_s: float | None = 600.0  # a worker silent this long (no step progress) is killed; its group ends in errors
-    progress: bool = True
+from iris_vision.eval.pool import run_pool
+from iris_vision.eval.rollout import PolicySource, Runner, check_obs_mode, error_results, load_source, trace_key_for
 
 
 @dataclass
@@ -75,269 +30,6 @@ class Evaluation:
     trace_key: str | None = None
     horizon: int = 0
 
-
-# ------------------------------------------------------------------------------------------------
-# Policies, environments, observations
-# ------------------------------------------------------------------------------------------------
-def load_source(source: PolicySource):
-    if callable(source):
-        return source()
-    from iris_vision.algos import load_policy
-
-    path = Path(source)
-    if not path.exists():
-        raise EvaluationError(f"{path}: no such checkpoint; train one with scripts/train_iris.py")
-    return load_policy(path)
-
-
-def task_horizon(env_args: dict) -> int:
-    """The fixed horizon for a task, from configs/eval.yaml (`horizons:` by env_name)."""
-    from iris_vision.algos.config import load_yaml
-
-    horizons = load_yaml(HORIZONS_FILE)["horizons"]
-    name = env_args["env_name"]
-    if name not in horizons:
-        raise EvaluationError(f"{HORIZONS_FILE}: no horizon for task {name!r} (known: {sorted(horizons)}); "
-                              "add one there or pass --horizon")
-    return int(horizons[name])
-
-
-def make_env(env_args: dict, render):
-    if env_args.get("type") == GRAPH_REACH_TYPE:
-        from iris_vision.envs.graph_reach import GraphReachEnv
-
-        return GraphReachEnv(**env_args.get("env_kwargs", {}), image_size=render.size)
-    from iris_vision.envs.robosuite_env import RobosuiteEnv
-
-    return RobosuiteEnv(env_args, render=render)
-
-
-def check_obs_mode(spec, expected: str | None, where: str = "the policy") -> str:
-    """The policy's observation mode, after refusing one this evaluator does not know or one other
-    than `expected`: a policy acts only on the inputs it was trained on (an image policy's 32
-    landmarks are not an image_proprio policy's 41 inputs, and neither is a low-dim state)."""
-    from iris_vision.data.sequence import OBS_MODES
-
-    mode = getattr(spec, "mode", "low_dim")  # policy factories (scripted policies) may name keys only
-    if mode not in OBS_MODES:
-        raise EvaluationError(f"{where}: observation mode {mode!r} is unknown to this evaluator (it knows {', '.join(OBS_MODES)})")
-    if expected is not None and expected not in OBS_MODES:
-        raise EvaluationError(f"evaluation obs mode {expected!r}: choose one of {', '.join(OBS_MODES)}")
-    if expected is not None and mode != expected:
-        raise EvaluationError(f"{where} was trained with --obs {mode} (it observes {list(spec.keys)}) and cannot be "
-                              f"evaluated with --obs {expected}; evaluate it as {mode}, or train a policy with --obs {expected}")
-    return mode
-
-
-def current_goal(policy) -> np.ndarray | None:
-    """IRIS's held goal in raw observation units (B, D), or None for policies without one."""
-    goal = policy.current_goal() if hasattr(policy, "current_goal") else None
-    return None if goal is None else goal.detach().cpu().numpy()
-
-
-class Observer:
-    """Turns environment observations into the policy's input batch; renders and encodes for image
-    policies (both image modes), and passes the low-dim keys (all of a low_dim policy's, an
-    image_proprio policy's proprioception) through from the step observation."""
-
-    def __init__(self, policy, cfg: EvalConfig):
-        from iris_vision.data.sequence import IMAGE_MODES, LANDMARK_KEY, ROBOMIMIC_KEY_ALIASES
-        from iris_vision.render.renderer import RenderSpec
-
-        spec = policy.spec
-        self.image = check_obs_mode(spec, cfg.obs) in IMAGE_MODES
-        self.low_dim_keys = [k for k in spec.keys if not (self.image and k == LANDMARK_KEY)]
-        self.aliases = ROBOMIMIC_KEY_ALIASES  # a policy trained on robomimic's files names some keys its way
-        # The landmark part of an observation vector, e.g. of IRIS's held goal (for the videos' goal marks)
-        self.landmark_cols = spec.columns(LANDMARK_KEY) if self.image else None
-        self.encoder = None
-        # Frames as the training frames were made (the dataset's render_spec, kept in the checkpoint),
-        # unless the config says otherwise; RenderSpec's defaults for checkpoints that lack it.
-        made = {k: v for k, v in (getattr(spec, "render_spec", None) or {}).items() if k in RenderSpec.__dataclass_fields__}
-        asked = {k: v for k, v in (("fast", cfg.fast_render), ("max_error_mm", cfg.max_error_mm)) if v is not None}
-        if self.image:
-            self.encoder = policy.encoder
-            camera, size = self.encoder.camera, int(self.encoder.image_size)
-            if (spec.camera or camera) != camera or (spec.image_size or size) != size:
-                raise EvaluationError(f"the policy was trained on {spec.camera} {spec.image_size}px frames but its "
-                                      f"landmark encoder {self.encoder.checkpoint} reads {camera} {size}px")
-            self.render = RenderSpec(**{**made, **asked, "camera": camera, "size": size})
-        else:  # frames only for videos
-            self.render = RenderSpec(**asked)
-
-    def observe(self, envs: list, raw: list[dict]) -> tuple[dict[str, np.ndarray], np.ndarray | None]:
-        """({key: (n, ...)}, frames (n, H, W, 3) or None) for these environments; the policy
-        concatenates the keys in its checkpoint's order."""
-        obs = {k: np.stack([np.asarray(o[k] if k in o else o[self.aliases.get(k, k)]) for o in raw]) for k in self.low_dim_keys}
-        if not self.image:
-            return obs, None
-        frames = np.stack([env.render() for env in envs])
-        obs["landmarks"] = self.encoder(frames).cpu().numpy()
-        return obs, frames
-
-    def goal_landmarks(self, goal: np.ndarray | None) -> np.ndarray | None:
-        """The landmark coordinates of a held goal (D,) in the policy's observation space, or None."""
-        return None if goal is None or not self.image else goal[self.landmark_cols]
-
-
-# ------------------------------------------------------------------------------------------------
-# The episode loop
-# ------------------------------------------------------------------------------------------------
-@dataclass
-class _Recording:
-    """One recorded episode: frames, and for image policies the landmarks seen and the goal held, per step."""
-
-    stride: int
-    frames: list = field(default_factory=list)
-    landmarks: list = field(default_factory=list)
-    goals: list = field(default_factory=list)
-
-    def add(self, frame: np.ndarray, landmarks: np.ndarray | None, goal: np.ndarray | None) -> None:
-        self.frames.append(frame)
-        if landmarks is not None:
-            self.landmarks.append(landmarks.reshape(-1, 2))
-            self.goals.append(goal.reshape(-1, 2) if goal is not None else np.full_like(self.landmarks[-1], np.nan))
-
-
-def run_group(policy, observer: Observer, envs: list, items: list[tuple[int, int]], horizon: int,
-              record: set[int] = frozenset(), on_steps: Callable[[int], None] | None = None,
-              video_dir: str | None = None, trace_key: str | None = None, precision: str = "32",
-              ) -> tuple[list[EpisodeResult], dict, dict]:
-    """Run episodes `items` [(index, seed), ...] in lockstep, one per environment.
-
-    Returns the episode results, traces {index: (T+1, d)} and contact-sheet rows {index: images}.
-    An episode ends at its first success or after `horizon` steps; a finished environment keeps
-    its last observation in the batch (the policy's batch shape stays fixed) but is not stepped."""
-    import torch
-
-    n = len(items)
-    start = time.perf_counter()
-    raw = [env.reset(seed=seed) for env, (_, seed) in zip(envs, items)]
-    torch.manual_seed(items[0][1])  # goal and action samples repeat with the seed
-    policy.reset()
-    traces = {i: [np.asarray(raw[i][trace_key], np.float32)] for i in range(n)} if trace_key else {}
-    recs = {i: _Recording(stride=max(1, horizon // MAX_VIDEO_FRAMES)) for i, (index, _) in enumerate(items) if index in record}
-    batch: dict[str, np.ndarray] = {}
-    active = np.ones(n, bool)
-    success = np.zeros(n, bool)
-    length = np.zeros(n, int)
-    ended = np.zeros(n)
-    for t in range(horizon):
-        rows = np.flatnonzero(active)
-        obs, frames = observer.observe([envs[i] for i in rows], [raw[i] for i in rows])
-        for k, v in obs.items():
-            if k not in batch:
-                batch[k] = np.zeros((n, *v.shape[1:]), v.dtype)
-            batch[k][rows] = v
-        with torch.autocast("cpu", dtype=torch.bfloat16, enabled=precision == "bf16"):
-            actions = policy.select_action(batch)
-        goal = current_goal(policy)
-        for j, i in enumerate(rows):
-            if i in recs and t % recs[i].stride == 0:
-                recs[i].add(frames[j] if frames is not None else envs[i].render(), batch.get("landmarks", [None] * n)[i],
-                            observer.goal_landmarks(goal[i] if goal is not None else None))
-            raw[i], _, ok, _ = envs[i].step(actions[i])
-            length[i] += 1
-            if trace_key:
-                traces[i].append(np.asarray(raw[i][trace_key], np.float32))
-            if ok or length[i] == horizon:
-                success[i], active[i], ended[i] = ok, False, time.perf_counter()
-        if on_steps is not None and (t + 1) % PROGRESS_EVERY == 0:
-            on_steps(PROGRESS_EVERY * len(rows))
-        if not active.any():
-            break
-    results = [EpisodeResult(index, seed, bool(success[i]), int(length[i]), float(ended[i] - start))
-               for i, (index, seed) in enumerate(items)]
-    sheet = {}
-    for i, rec in recs.items():
-        obs, frames = observer.observe([envs[i]], [raw[i]])  # the final state, success included
-        rec.add(frames[0] if frames is not None else envs[i].render(), obs.get("landmarks", [None])[0],
-                observer.goal_landmarks(goal[i] if goal is not None else None))
-        sheet[items[i][0]] = _write_video(rec, results[i], video_dir)
-    return results, {items[i][0]: np.stack(v) for i, v in traces.items()}, sheet
-
-
-def trace_key_for(env_args: dict) -> str:
-    """The position kept per step for path plots: the agent on Graph Reach, the end effector on robosuite."""
-    return "agent_pos" if env_args.get("type") == GRAPH_REACH_TYPE else "robot0_eef_pos"
-
-
-def _write_video(rec: _Recording, result: EpisodeResult, video_dir: str | None) -> np.ndarray:
-    from iris_vision.eval.video import annotate, caption, thumbnails, write_mp4
-
-    frames = annotate(np.stack(rec.frames), np.stack(rec.landmarks) if rec.landmarks else None,
-                      np.stack(rec.goals) if rec.goals else None)
-    if video_dir is not None:
-        write_mp4(Path(video_dir) / f"episode_{result.index:03d}.mp4", frames)
-    thumbs = thumbnails(frames)
-    status = f"success @{result.length}" if result.success else f"fail ({result.length} steps)"
-    thumbs[0] = caption(thumbs[0], f"ep {result.index} seed {result.seed}: {status}")
-    return thumbs
-
-
-# ------------------------------------------------------------------------------------------------
-# Workers
-# ------------------------------------------------------------------------------------------------
-class _Runner:
-    """One process's policy, observer and environments (built once, rebuilt after an episode error)."""
-
-    def __init__(self, source: PolicySource, env_args: dict, cfg: EvalConfig, horizon: int):
-        self.policy = load_source(source)
-        self.observer = Observer(self.policy, cfg)
-        self.env_args, self.cfg, self.horizon = env_args, cfg, horizon
-        self.record = set(range(cfg.video))
-        self.envs: list = []
-
-    def ensure_envs(self, n: int) -> None:
-        while len(self.envs) < n:
-            self.envs.append(make_env(self.env_args, self.observer.render))
-
-    def close_envs(self) -> None:
-        for env in self.envs:
-            if hasattr(env, "close"):
-                env.close()
-        self.envs = []
-
-    def run(self, items: list[tuple[int, int]], on_steps=None):
-        self.ensure_envs(len(items))
-        video_dir = str(Path(self.cfg.out) / "videos") if self.cfg.out else None
-        return run_group(self.policy, self.observer, self.envs[:len(items)], items, self.horizon, self.record, on_steps,
-                         video_dir, trace_key_for(self.env_args), self.cfg.precision)
-
-
-def _error_results(items: list[tuple[int, int]], why: str) -> list[EpisodeResult]:
-    return [EpisodeResult(index, seed, False, 0, 0.0, error=why) for index, seed in items]
-
-
-_runner: dict = {}  # in a worker process: its _Runner and its progress report function
-
-
-def _init_worker(source: PolicySource, env_args: dict, cfg: EvalConfig, horizon: int, backend: str, report) -> Callable:
-    # One thread each: the parallelism is the worker processes (oversubscribed cores run ~3x slower).
-    os.environ.setdefault("OMP_NUM_THREADS", "1")
-    cores = (os.cpu_count() or 1) // max(cfg.workers, 1)
-    os.environ.setdefault("LP_NUM_THREADS", str(cores if cores > 1 else 0))  # llvmpipe rasteriser threads
-    from iris_vision.gl_backend import use_backend
-
-    use_backend(backend)  # the parent probed it
-    import torch
-
-    torch.set_num_threads(1)
-    runner = _Runner(source, env_args, cfg, horizon)
-    runner.ensure_envs(1)
-    _runner.update(runner=runner, report=report)
-    return runner.close_envs
-
-
-def _run_in_worker(items: list[tuple[int, int]]) -> tuple:
-    """One group in a worker: (results, traces, sheet rows, traceback or None); an exception inside
-    an episode makes the group's results errors, not the worker's end."""
-    runner = _runner["runner"]
-    try:
-        return (*runner.run(items, _runner["report"]), None)
-    except Exception as e:  # noqa: BLE001 - whatever an episode raises is recorded in its results
-        runner.close_envs()  # an env that raised may be in any state: start the next group on fresh ones
-        return _error_results(items, f"{type(e).__name__}: {e}"), {}, {}, traceback.format_exc()
 
 
 def evaluate(source: PolicySource, cfg: EvalConfig = EvalConfig(), env_args: dict | None = None) -> Evaluation:
@@ -378,18 +70,18 @@ def evaluate(source: PolicySource, cfg: EvalConfig = EvalConfig(), env_args: dic
 
     try:
         if cfg.workers == 0:
-            runner = _Runner(lambda: policy, env_args, cfg, horizon)
+            runner = Runner(lambda: policy, env_args, cfg, horizon)
             try:
                 for gid, items in enumerate(groups):
                     try:
                         finish(gid, *runner.run(items, tick))
                     except Exception as e:
-                        finish(gid, _error_results(items, f"{type(e).__name__}: {e}"), {}, {})
+                        finish(gid, error_results(items, f"{type(e).__name__}: {e}"), {}, {})
                         runner.close_envs()
             finally:
                 runner.close_envs()
         else:
-            _run_pool(source, env_args, cfg, horizon, backend, groups, finish, tick)
+            run_pool(source, env_args, cfg, horizon, backend, groups, finish, tick)
     finally:
         bar.close()
     wall = time.perf_counter() - start
@@ -398,48 +90,6 @@ def evaluate(source: PolicySource, cfg: EvalConfig = EvalConfig(), env_args: dic
     sheet = {k: v for g in done.values() for k, v in g[2].items()}
     return Evaluation(summarize(results, wall), results, traces, sheet, trace_key_for(env_args), horizon)
 
-
-def _run_pool(source, env_args, cfg: EvalConfig, horizon: int, backend: str, groups: list, finish, tick) -> None:
-    """The groups in worker processes (iris_vision.workers): a worker that dies or hangs costs its
-    group (its episodes become errors) and a new worker takes the next group."""
-    from iris_vision.workers import Lost, TaskPool, WorkerError
-
-    try:
-        with TaskPool(min(cfg.workers, len(groups)), _init_worker, (source, env_args, cfg, horizon, backend), _run_in_worker,
-                      what="evaluation", redo=False, hang_timeout_s=cfg.hang_timeout_s, startup_s=STARTUP_S,
-                      on_progress=tick) as pool:
-            for gid, items in enumerate(groups):
-                pool.submit(gid, (items,))
-            while pool.pending:
-                gid, out = pool.next_result()
-                if isinstance(out, Lost):
-                    finish(gid, _error_results(groups[gid], f"worker process {out.why} during this episode's group"), {}, {})
-                    continue
-                results, traces, sheet, tb = out
-                if tb:
-                    print(f"\nepisodes {[r.index for r in results]} raised:\n{tb}", flush=True)
-                finish(gid, results, traces, sheet)
-    except WorkerError as e:
-        raise EvaluationError(str(e)) from None
-
-
-# ------------------------------------------------------------------------------------------------
-# Config and outputs
-# ------------------------------------------------------------------------------------------------
-def load_eval_config(path: str | os.PathLike = HORIZONS_FILE, overrides: list[str] = (), **fields) -> EvalConfig:
-    """configs/eval.yaml (or `path`), then `key=value` overrides, then explicit fields (None = keep)."""
-    from iris_vision.algos.config import apply_override, load_yaml
-
-    data = load_yaml(path)
-    data.pop("horizons", None)
-    for o in overrides:
-        apply_override(data, o)
-    known = set(EvalConfig.__dataclass_fields__)
-    unknown = sorted(set(data) - known)
-    if unknown:
-        raise KeyError(f"{path}: unknown evaluation settings {unknown} (known: {sorted(known)})")
-    data.update({k: v for k, v in fields.items() if v is not None})
-    return EvalConfig(**data)
 
 
 def _json_safe(x):

@@ -31,15 +31,8 @@ from pathlib import Path
 
 import yaml
 
-from iris_vision.eval.evaluate import (
-    EvalConfig,
-    Evaluation,
-    EvaluationError,
-    checkpoint_evaluator,
-    evaluate,
-    load_eval_config,
-    write_outputs,
-)
+from iris_vision.eval.config import EvalConfig, EvaluationError, load_eval_config
+from iris_vision.eval.evaluate import Evaluation, checkpoint_evaluator, evaluate, write_outputs
 from iris_vision.eval.metrics import one_line
 from iris_vision.eval.report import subset_dir
 from landmark.checkpoints import load_checkpoint

@@ -45,7 +45,8 @@ def seq_length(algo: dict) -> int:
 
 def rollout_evaluator(cfg: dict, progress: bool = False) -> Evaluate:
     """The built-in evaluate(checkpoint) -> Table I metrics: the evaluator, in this process, on cfg['rollout']."""
-    from iris_vision.eval.evaluate import EvalConfig, checkpoint_evaluator
+    from iris_vision.eval.config import EvalConfig
+    from iris_vision.eval.evaluate import checkpoint_evaluator
 
     r = cfg["rollout"]
     return checkpoint_evaluator(EvalConfig(episodes=int(r["episodes"]), seed=int(r["seed"]), horizon=int(r["horizon"]),

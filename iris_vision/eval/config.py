@@ -1,0 +1,62 @@
+"""Evaluation settings: configs/eval.yaml (the protocol's defaults and each task's horizon), then overrides."""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+HORIZONS_FILE = Path(__file__).resolve().parents[2] / "configs" / "eval.yaml"
+
+
+class EvaluationError(RuntimeError):
+    """The evaluation cannot run at all (bad checkpoint, missing encoder, env that cannot be built)."""
+
+
+@dataclass
+class EvalConfig:
+    episodes: int = 100
+    seed: int = 1000  # episode i uses seed + i
+    horizon: int | None = None  # None: the task's horizon from configs/eval.yaml
+    workers: int = 1  # processes; 0 runs in this process (no crash isolation)
+    num_envs: int = 10  # episodes stepped in lockstep per group
+    video: int = 0  # record the first `video` episodes (MP4 + contact sheet row)
+    out: str | None = None  # where videos go (the caller writes metrics.json)
+    fast_render: bool | None = None  # None: as the training frames were rendered (the checkpoint's render_spec)
+    max_error_mm: float | None = None
+    precision: str = "32"  # "bf16": the policy acts under bf16 autocast (its MLP/LSTM matmuls; benchmarks/bench_eval.py)
+    obs: str | None = None  # the observation mode the policy must have been trained with; None: whatever its checkpoint says
+    backend: str = "auto"  # OpenGL backend: auto, egl, osmesa
+    hang_timeout_s: float | None = 600.0  # a worker silent this long (no step progress) is killed; its group ends in errors
+    progress: bool = True
+
+
+
+def task_horizon(env_args: dict) -> int:
+    """The fixed horizon for a task, from configs/eval.yaml (`horizons:` by env_name)."""
+    from iris_vision.algos.config import load_yaml
+
+    horizons = load_yaml(HORIZONS_FILE)["horizons"]
+    name = env_args["env_name"]
+    if name not in horizons:
+        raise EvaluationError(f"{HORIZONS_FILE}: no horizon for task {name!r} (known: {sorted(horizons)}); "
+                              "add one there or pass --horizon")
+    return int(horizons[name])
+
+
+
+def load_eval_config(path: str | os.PathLike = HORIZONS_FILE, overrides: list[str] = (), **fields) -> EvalConfig:
+    """configs/eval.yaml (or `path`), then `key=value` overrides, then explicit fields (None = keep)."""
+    from iris_vision.algos.config import apply_override, load_yaml
+
+    data = load_yaml(path)
+    data.pop("horizons", None)
+    for o in overrides:
+        apply_override(data, o)
+    known = set(EvalConfig.__dataclass_fields__)
+    unknown = sorted(set(data) - known)
+    if unknown:
+        raise KeyError(f"{path}: unknown evaluation settings {unknown} (known: {sorted(known)})")
+    data.update({k: v for k, v in fields.items() if v is not None})
+    return EvalConfig(**data)
+
