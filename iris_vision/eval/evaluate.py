@@ -6,19 +6,25 @@ contact sheet. An error is never a success and never silently dropped (metrics c
 
 from __future__ import annotations
 
+import json
 import os
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
+from functools import partial
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 
 from iris_vision import interrupts
+from iris_vision.data.files import atomic_output
 from iris_vision.eval.config import EvalConfig, task_horizon
 from iris_vision.eval.metrics import EpisodeResult, summarize
 from iris_vision.eval.pool import run_pool
-from iris_vision.eval.rollout import PolicySource, Runner, check_obs_mode, error_results, load_source, trace_key_for
+from iris_vision.eval.rollout import GroupResult, PolicySource, Runner, check_obs_mode, load_source, trace_key_for
+from iris_vision.eval.video import contact_sheet
+from iris_vision.gl_backend import select_backend
+from landmark.progress import progress_bar
 
 
 @dataclass
@@ -31,12 +37,35 @@ class Evaluation:
     horizon: int = 0
 
 
+class _Tally:
+    """The groups finished so far, and the progress bar that shows them and the step rate."""
 
-def evaluate(source: PolicySource, cfg: EvalConfig = EvalConfig(), env_args: dict | None = None) -> Evaluation:
+    def __init__(self, episodes: int, progress: bool):
+        self.bar = progress_bar(total=episodes, unit="ep", desc="evaluate", disable=not progress, smoothing=0.05)
+        self.done: dict[int, GroupResult] = {}
+        self.start = time.perf_counter()
+        self.steps = 0
+
+    def rate(self) -> str:
+        return f"{self.steps / (time.perf_counter() - self.start):.0f} steps/s"
+
+    def on_steps(self, k: int) -> None:
+        self.steps += k
+        self.bar.set_postfix_str(self.rate(), refresh=False)
+        interrupts.check()  # inside training (signals deferred), an in-process evaluation stops here
+
+    def on_group(self, gid: int, group: GroupResult) -> None:
+        self.done[gid] = group
+        episodes = [r for g in self.done.values() for r in g.episodes]
+        ok, errors = sum(r.success for r in episodes), sum(r.error is not None for r in episodes)
+        # no refresh here: update() redraws, within the bar's rate limit off a terminal
+        self.bar.set_postfix_str(f"{ok} ok, {errors} errors, {self.rate()}", refresh=False)
+        self.bar.update(len(group.episodes))
+
+
+def evaluate(source: PolicySource, cfg: EvalConfig | None = None, env_args: dict | None = None) -> Evaluation:
     """Evaluate a checkpoint (or a policy factory) on episodes seed .. seed + episodes - 1."""
-    from iris_vision.gl_backend import select_backend
-    from landmark.progress import progress_bar
-
+    cfg = cfg or EvalConfig()
     backend = select_backend(cfg.backend)  # probed once here; workers reuse it
     policy = load_source(source)  # early, clear errors (and the env_args and spec) before any worker starts
     check_obs_mode(policy.spec, cfg.obs, str(source) if not callable(source) else "the policy")
@@ -50,46 +79,26 @@ def evaluate(source: PolicySource, cfg: EvalConfig = EvalConfig(), env_args: dic
         cfg = replace(cfg, out=str(Path(cfg.out).resolve()))
     seeds = [(i, cfg.seed + i) for i in range(cfg.episodes)]
     groups = [seeds[k:k + cfg.num_envs] for k in range(0, len(seeds), max(1, cfg.num_envs))]
-    bar = progress_bar(total=cfg.episodes, unit="ep", desc="evaluate", disable=not cfg.progress, smoothing=0.05)
-    done: dict[int, tuple] = {}
-    start = time.perf_counter()
-    steps = [0]
-
-    def tick(k: int) -> None:
-        steps[0] += k
-        bar.set_postfix_str(f"{steps[0] / (time.perf_counter() - start):.0f} steps/s", refresh=False)
-        interrupts.check()  # inside training (signals deferred), an in-process evaluation stops here
-
-    def finish(gid: int, results, traces, sheet) -> None:
-        done[gid] = (results, traces, sheet)
-        ok = sum(r.success for g in done.values() for r in g[0])
-        errors = sum(r.error is not None for g in done.values() for r in g[0])
-        # no refresh here: update() redraws, within the bar's rate limit off a terminal
-        bar.set_postfix_str(f"{ok} ok, {errors} errors, {steps[0] / (time.perf_counter() - start):.0f} steps/s", refresh=False)
-        bar.update(len(results))
-
+    tally = _Tally(cfg.episodes, cfg.progress)
     try:
-        if cfg.workers == 0:
+        if cfg.workers == 0:  # in this process: no crash isolation
             runner = Runner(lambda: policy, env_args, cfg, horizon)
             try:
                 for gid, items in enumerate(groups):
-                    try:
-                        finish(gid, *runner.run(items, tick))
-                    except Exception as e:
-                        finish(gid, error_results(items, f"{type(e).__name__}: {e}"), {}, {})
-                        runner.close_envs()
+                    tally.on_group(gid, runner.run(items, tally.on_steps))
             finally:
                 runner.close_envs()
         else:
-            run_pool(source, env_args, cfg, horizon, backend, groups, finish, tick)
+            run_pool(partial(Runner, source, env_args, cfg, horizon), groups, cfg.workers, backend, cfg.hang_timeout_s,
+                     tally.on_group, tally.on_steps)
     finally:
-        bar.close()
-    wall = time.perf_counter() - start
-    results = sorted((r for g in done.values() for r in g[0]), key=lambda r: r.index)
-    traces = {k: v for g in done.values() for k, v in g[1].items()}
-    sheet = {k: v for g in done.values() for k, v in g[2].items()}
+        tally.bar.close()
+    wall = time.perf_counter() - tally.start
+    done = tally.done.values()
+    results = sorted((r for g in done for r in g.episodes), key=lambda r: r.index)
+    traces = {k: v for g in done for k, v in g.traces.items()}
+    sheet = {k: v for g in done for k, v in g.sheet_rows.items()}
     return Evaluation(summarize(results, wall), results, traces, sheet, trace_key_for(env_args), horizon)
-
 
 
 def _json_safe(x):
@@ -104,11 +113,6 @@ def _json_safe(x):
 
 def write_outputs(ev: Evaluation, out: str | os.PathLike, info: dict | None = None) -> Path:
     """DIR/metrics.json (metrics, `per_episode` records, `info`), DIR/traces.npz, DIR/contact_sheet.png."""
-    import json
-
-    from iris_vision.data.files import atomic_output
-    from iris_vision.eval.video import contact_sheet
-
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     if ev.traces:

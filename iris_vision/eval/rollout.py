@@ -17,9 +17,11 @@ from __future__ import annotations
 
 import os
 import time
+import traceback
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Union
+from typing import Any, Union
 
 import numpy as np
 
@@ -45,7 +47,6 @@ def load_source(source: PolicySource):
     if not path.exists():
         raise EvaluationError(f"{path}: no such checkpoint; train one with scripts/train_iris.py")
     return load_policy(path)
-
 
 
 def make_env(env_args: dict, render):
@@ -138,36 +139,63 @@ class _Recording:
     landmarks: list = field(default_factory=list)
     goals: list = field(default_factory=list)
 
-    def add(self, frame: np.ndarray, landmarks: np.ndarray | None, goal: np.ndarray | None) -> None:
-        self.frames.append(frame)
+    def add(self, env, frame: np.ndarray | None, landmarks: np.ndarray | None, goal: np.ndarray | None) -> None:
+        """One step's picture: `frame` as the policy saw it, or (None: a low-dim policy) one rendered for the video."""
+        self.frames.append(frame if frame is not None else env.render())
         if landmarks is not None:
             self.landmarks.append(landmarks.reshape(-1, 2))
             self.goals.append(goal.reshape(-1, 2) if goal is not None else np.full_like(self.landmarks[-1], np.nan))
 
 
-def run_group(policy, observer: Observer, envs: list, items: list[tuple[int, int]], horizon: int,
-              record: set[int] = frozenset(), on_steps: Callable[[int], None] | None = None,
-              video_dir: str | None = None, trace_key: str | None = None, precision: str = "32",
-              ) -> tuple[list[EpisodeResult], dict, dict]:
+@dataclass(frozen=True)
+class RolloutSettings:
+    """What a group's episodes share: their horizon, which episodes to record, and where outputs go."""
+
+    horizon: int
+    record: frozenset[int] = frozenset()  # episode indices whose frames become a video and a contact-sheet row
+    video_dir: str | None = None  # None: the recorded episodes give contact-sheet rows only
+    trace_key: str | None = None  # the observation kept per step for path plots
+    precision: str = "32"
+
+
+@dataclass
+class GroupResult:
+    """One group's episodes, their traces {index: (T+1, d)} and contact-sheet rows {index: images};
+    `traceback` when an exception ended the group (its episodes are then errors)."""
+
+    episodes: list[EpisodeResult]
+    traces: dict[int, np.ndarray] = field(default_factory=dict)
+    sheet_rows: dict[int, np.ndarray] = field(default_factory=dict)
+    traceback: str | None = None
+
+
+def run_group(policy, observer: Observer, envs: list, items: list[tuple[int, int]], settings: RolloutSettings,
+              on_steps: Callable[[int], None] | None = None) -> GroupResult:
     """Run episodes `items` [(index, seed), ...] in lockstep, one per environment.
 
-    Returns the episode results, traces {index: (T+1, d)} and contact-sheet rows {index: images}.
-    An episode ends at its first success or after `horizon` steps; a finished environment keeps
-    its last observation in the batch (the policy's batch shape stays fixed) but is not stepped."""
+    An episode ends at its first success or after `settings.horizon` steps; a finished environment
+    keeps its last observation in the batch (the policy's batch shape stays fixed) but is not stepped."""
     import torch
 
+    horizon, trace_key = settings.horizon, settings.trace_key
     n = len(items)
     start = time.perf_counter()
     raw = [env.reset(seed=seed) for env, (_, seed) in zip(envs, items)]
     torch.manual_seed(items[0][1])  # goal and action samples repeat with the seed
     policy.reset()
     traces = {i: [np.asarray(raw[i][trace_key], np.float32)] for i in range(n)} if trace_key else {}
-    recs = {i: _Recording(stride=max(1, horizon // MAX_VIDEO_FRAMES)) for i, (index, _) in enumerate(items) if index in record}
+    recs = {i: _Recording(stride=max(1, horizon // MAX_VIDEO_FRAMES))
+            for i, (index, _) in enumerate(items) if index in settings.record}
     batch: dict[str, np.ndarray] = {}
     active = np.ones(n, bool)
     success = np.zeros(n, bool)
     length = np.zeros(n, int)
     ended = np.zeros(n)
+    goal = None
+
+    def held(i: int) -> np.ndarray | None:
+        return observer.goal_landmarks(goal[i] if goal is not None else None)
+
     for t in range(horizon):
         rows = np.flatnonzero(active)
         obs, frames = observer.observe([envs[i] for i in rows], [raw[i] for i in rows])
@@ -175,13 +203,12 @@ def run_group(policy, observer: Observer, envs: list, items: list[tuple[int, int
             if k not in batch:
                 batch[k] = np.zeros((n, *v.shape[1:]), v.dtype)
             batch[k][rows] = v
-        with torch.autocast("cpu", dtype=torch.bfloat16, enabled=precision == "bf16"):
+        with torch.autocast("cpu", dtype=torch.bfloat16, enabled=settings.precision == "bf16"):
             actions = policy.select_action(batch)
         goal = current_goal(policy)
         for j, i in enumerate(rows):
             if i in recs and t % recs[i].stride == 0:
-                recs[i].add(frames[j] if frames is not None else envs[i].render(), batch.get("landmarks", [None] * n)[i],
-                            observer.goal_landmarks(goal[i] if goal is not None else None))
+                recs[i].add(envs[i], frames[j] if frames is not None else None, batch.get("landmarks", [None] * n)[i], held(i))
             raw[i], _, ok, _ = envs[i].step(actions[i])
             length[i] += 1
             if trace_key:
@@ -197,10 +224,9 @@ def run_group(policy, observer: Observer, envs: list, items: list[tuple[int, int
     sheet = {}
     for i, rec in recs.items():
         obs, frames = observer.observe([envs[i]], [raw[i]])  # the final state, success included
-        rec.add(frames[0] if frames is not None else envs[i].render(), obs.get("landmarks", [None])[0],
-                observer.goal_landmarks(goal[i] if goal is not None else None))
-        sheet[items[i][0]] = _write_video(rec, results[i], video_dir)
-    return results, {items[i][0]: np.stack(v) for i, v in traces.items()}, sheet
+        rec.add(envs[i], frames[0] if frames is not None else None, obs.get("landmarks", [None])[0], held(i))
+        sheet[items[i][0]] = _write_video(rec, results[i], settings.video_dir)
+    return GroupResult(results, {items[i][0]: np.stack(v) for i, v in traces.items()}, sheet)
 
 
 def trace_key_for(env_args: dict) -> str:
@@ -227,8 +253,9 @@ class Runner:
     def __init__(self, source: PolicySource, env_args: dict, cfg: EvalConfig, horizon: int):
         self.policy = load_source(source)
         self.observer = Observer(self.policy, cfg)
-        self.env_args, self.cfg, self.horizon = env_args, cfg, horizon
-        self.record = set(range(cfg.video))
+        self.env_args = env_args
+        self.settings = RolloutSettings(horizon, frozenset(range(cfg.video)), str(Path(cfg.out) / "videos") if cfg.out else None,
+                                        trace_key_for(env_args), cfg.precision)
         self.envs: list = []
 
     def ensure_envs(self, n: int) -> None:
@@ -241,13 +268,16 @@ class Runner:
                 env.close()
         self.envs = []
 
-    def run(self, items: list[tuple[int, int]], on_steps=None):
-        self.ensure_envs(len(items))
-        video_dir = str(Path(self.cfg.out) / "videos") if self.cfg.out else None
-        return run_group(self.policy, self.observer, self.envs[:len(items)], items, self.horizon, self.record, on_steps,
-                         video_dir, trace_key_for(self.env_args), self.cfg.precision)
+    def run(self, items: list[tuple[int, int]], on_steps: Callable[[int], None] | None = None) -> GroupResult:
+        """The group's episodes; an exception inside one makes the group's results errors (with the
+        traceback), not the caller's end, and the next group starts on fresh environments."""
+        try:
+            self.ensure_envs(len(items))
+            return run_group(self.policy, self.observer, self.envs[:len(items)], items, self.settings, on_steps)
+        except Exception as e:  # noqa: BLE001 - whatever an episode raises is recorded in its results
+            self.close_envs()  # an env that raised may be in any state
+            return GroupResult(error_results(items, f"{type(e).__name__}: {e}"), traceback=traceback.format_exc())
 
 
 def error_results(items: list[tuple[int, int]], why: str) -> list[EpisodeResult]:
     return [EpisodeResult(index, seed, False, 0, 0.0, error=why) for index, seed in items]
-
