@@ -19,23 +19,19 @@ from __future__ import annotations
 
 import collections
 import contextlib
-import ctypes
 import multiprocessing as mp
 import multiprocessing.connection
 import os
-import pickle
-import signal
 import sys
 import time
-import traceback
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
 from iris_vision import interrupts
+from iris_vision.worker_process import serve
 
 STARTING, IDLE = object(), object()  # what a worker holds before its first task, and between tasks
-PR_SET_PDEATHSIG = 1  # <linux/prctl.h>
 
 
 class WorkerError(RuntimeError):
@@ -57,60 +53,7 @@ class Lost:
 
 
 # ------------------------------------------------------------------------------------------------
-# Worker side
-# ------------------------------------------------------------------------------------------------
-def _die_with_parent(parent: int) -> None:
-    """Ask the kernel to SIGKILL this process when its parent dies (Linux): a worker orphaned by
-    kill -9 of its parent then ends at once and quietly (elsewhere, at its next pipe write). The
-    kernel means the parent *thread* that started it, so a pool belongs to one long-lived thread."""
-    with contextlib.suppress(OSError, AttributeError):  # not Linux: no prctl
-        ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGKILL)
-    if os.getppid() != parent:  # the parent died before prctl took effect
-        os._exit(0)
-
-
-def _picklable(e: Exception) -> Exception:
-    try:
-        pickle.loads(pickle.dumps(e))
-        return e
-    except Exception:  # noqa: BLE001 - any exception type may fail to pickle; its text still gets through
-        return RuntimeError(f"{type(e).__name__}: {e}")
-
-
-def _serve(init: Callable, init_args: tuple, fn: Callable, parent: int, conn) -> None:
-    """A worker's life: init(*init_args, report) (which may return a cleanup function), then
-    fn(*args) for each task received, until told to stop (None)."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    _die_with_parent(parent)
-
-    def report(k: int) -> None:
-        conn.send(("steps", k))
-
-    try:
-        try:
-            cleanup = init(*init_args, report)
-        except Exception:  # noqa: BLE001 - whatever stops a worker starting is reported, with its traceback
-            conn.send(("fatal", traceback.format_exc()))
-            return
-        conn.send(("ready",))
-        try:
-            while (task := conn.recv()) is not None:
-                tid, args = task
-                try:
-                    result = fn(*args)
-                except Exception as e:  # noqa: BLE001 - re-raised in the parent, as multiprocessing.Pool does
-                    conn.send(("raised", tid, _picklable(e), traceback.format_exc()))
-                    continue
-                conn.send(("done", tid, result))
-        finally:
-            if callable(cleanup):
-                cleanup()
-    except (BrokenPipeError, ConnectionResetError, EOFError):
-        os._exit(0)  # the parent is gone: nobody to report to, and a traceback would only be noise
-
-
-# ------------------------------------------------------------------------------------------------
-# Parent side
+# Parent side (the worker side: iris_vision.worker_process)
 # ------------------------------------------------------------------------------------------------
 class TaskPool:
     """Up to `workers` spawned processes running fn(*args) for submitted tasks, one at a time each.
@@ -190,7 +133,7 @@ class TaskPool:
     # --------------------------------------------------------------------------------------------
     def _spawn(self) -> None:
         parent, child = self.ctx.Pipe()
-        proc = self.ctx.Process(target=_serve, args=(*self.args, child), daemon=True)
+        proc = self.ctx.Process(target=serve, args=(*self.args, child), daemon=True)
         proc.start()
         child.close()
         self.procs[parent], self.holds[parent], self.heard[parent] = proc, STARTING, time.monotonic()
