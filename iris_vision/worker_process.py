@@ -14,8 +14,45 @@ import pickle
 import signal
 import traceback
 from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
 
 PR_SET_PDEATHSIG = 1  # <linux/prctl.h>
+
+
+# The messages a worker sends its parent, one per pipe write.
+@dataclass(frozen=True)
+class Ready:
+    """init ran: give me a task."""
+
+
+@dataclass(frozen=True)
+class Fatal:
+    """init raised: this worker cannot run tasks."""
+
+    traceback: str
+
+
+@dataclass(frozen=True)
+class Steps:
+    """Progress inside the current task, also the heartbeat the parent's hang timeout listens for."""
+
+    k: int
+
+
+@dataclass(frozen=True)
+class Done:
+    tid: Any
+    result: Any
+
+
+@dataclass(frozen=True)
+class Raised:
+    """fn raised: the exception, to re-raise in the parent, and its traceback in the worker."""
+
+    tid: Any
+    error: Exception
+    traceback: str
 
 
 def _die_with_parent(parent: int) -> None:
@@ -43,24 +80,24 @@ def serve(init: Callable, init_args: tuple, fn: Callable, parent: int, conn) -> 
     _die_with_parent(parent)
 
     def report(k: int) -> None:
-        conn.send(("steps", k))
+        conn.send(Steps(k))
 
     try:
         try:
             cleanup = init(*init_args, report)
         except Exception:  # noqa: BLE001 - whatever stops a worker starting is reported, with its traceback
-            conn.send(("fatal", traceback.format_exc()))
+            conn.send(Fatal(traceback.format_exc()))
             return
-        conn.send(("ready",))
+        conn.send(Ready())
         try:
             while (task := conn.recv()) is not None:
                 tid, args = task
                 try:
                     result = fn(*args)
                 except Exception as e:  # noqa: BLE001 - re-raised in the parent, as multiprocessing.Pool does
-                    conn.send(("raised", tid, _picklable(e), traceback.format_exc()))
+                    conn.send(Raised(tid, _picklable(e), traceback.format_exc()))
                     continue
-                conn.send(("done", tid, result))
+                conn.send(Done(tid, result))
         finally:
             if callable(cleanup):
                 cleanup()

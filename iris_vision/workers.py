@@ -29,7 +29,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from iris_vision import interrupts
-from iris_vision.worker_process import serve
+from iris_vision.worker_process import Done, Fatal, Raised, Ready, Steps, serve
 
 STARTING, IDLE = object(), object()  # what a worker holds before its first task, and between tasks
 
@@ -174,18 +174,18 @@ class TaskPool:
                 self._lost(conn, "died")
                 continue
             self.heard[conn] = time.monotonic()
-            if msg[0] == "steps":
+            if isinstance(msg, Steps):
                 if self.on_progress is not None:
-                    self.on_progress(msg[1])
-            elif msg[0] == "ready":
+                    self.on_progress(msg.k)
+            elif isinstance(msg, Ready):
                 self._give(conn)
-            elif msg[0] == "done":
-                self.ready.append((msg[1], msg[2]))
+            elif isinstance(msg, Done):
+                self.ready.append((msg.tid, msg.result))
                 self._give(conn)
-            elif msg[0] == "raised":
-                raise msg[2] from RemoteTraceback(msg[3])
-            elif msg[0] == "fatal":
-                raise WorkerError(f"{self.what} worker could not start:\n{msg[1]}")
+            elif isinstance(msg, Raised):
+                raise msg.error from RemoteTraceback(msg.traceback)
+            elif isinstance(msg, Fatal):
+                raise WorkerError(f"{self.what} worker could not start:\n{msg.traceback}")
         self._check_hangs()
         interrupts.check()  # in deferred code (training-time evaluations), a signal is raised here
 
