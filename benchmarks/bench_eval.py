@@ -61,7 +61,7 @@ def build_policy(ckpt: str | None, landmark_ckpt: str | None, overrides: tuple[s
     from iris_vision.algos import algo_class
     from iris_vision.algos.config import load_config
     from iris_vision.data.sequence import ObsSpec
-    from iris_vision.envs.robosuite_env import make_env_args
+    from iris_vision.envs.robosuite_tasks import make_env_args
     from landmark.encoder import LandmarkEncoder
 
     enc = LandmarkEncoder.load(landmark_ckpt)

@@ -26,7 +26,7 @@ def synthetic_dataset(path: Path, demos: int = 20, steps: int = 200) -> None:
     import numpy as np
 
     from iris_vision.data.robomimic_hdf5 import Demo, write_dataset
-    from iris_vision.envs.robosuite_env import ROBOSUITE_ENV_TYPE
+    from iris_vision.envs.robosuite_tasks import ROBOSUITE_ENV_TYPE
 
     rng = np.random.default_rng(0)
     out = []

@@ -25,7 +25,7 @@ def sha256(path: os.PathLike) -> str:
 
 @pytest.fixture(scope="session")
 def lift_env_args():
-    from iris_vision.envs.robosuite_env import make_env_args
+    from iris_vision.envs.robosuite_tasks import make_env_args
 
     return make_env_args("lift")
 

@@ -9,8 +9,8 @@ import time
 import h5py
 import numpy as np
 import pytest
-
 from conftest import ROOT
+
 from iris_vision.data.collect import CollectSpec, collect
 from iris_vision.data.robomimic_hdf5 import demo_names, open_dataset, read_demo, read_masks
 from iris_vision.envs.graph_reach import GOAL, GOAL_RADIUS, START, GraphReachEnv, grid_points
@@ -109,7 +109,8 @@ def test_seeds_reproduce_and_workers_do_not_matter(graph_file, tmp_path):
 
 
 def assert_robosuite_demos_end_in_success(path, object_key):
-    from iris_vision.envs.robosuite_env import RobosuiteEnv, env_args_from_json
+    from iris_vision.envs.robosuite_env import RobosuiteEnv
+    from iris_vision.envs.robosuite_tasks import env_args_from_json
 
     with open_dataset(path, require_states=True) as f:
         # Another process's env, rebuilt from the file alone (a different model seed, then the file's model).

@@ -3,7 +3,8 @@
 import numpy as np
 import pytest
 
-from iris_vision.envs.robosuite_env import RobosuiteEnv, env_args_from_json, env_args_to_json, make_env_args
+from iris_vision.envs.robosuite_env import RobosuiteEnv
+from iris_vision.envs.robosuite_tasks import env_args_from_json, env_args_to_json, make_env_args
 from iris_vision.render.renderer import NOISE_THRESHOLD, RenderSpec, frame_noise
 
 

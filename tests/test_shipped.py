@@ -5,7 +5,8 @@ import pytest
 import torch
 from conftest import ROOT
 
-from iris_vision.envs.robosuite_env import RobosuiteEnv, make_env_args
+from iris_vision.envs.robosuite_env import RobosuiteEnv
+from iris_vision.envs.robosuite_tasks import make_env_args
 from iris_vision.render.renderer import RenderSpec
 from landmark import LandmarkEncoder
 

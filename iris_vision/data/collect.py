@@ -42,7 +42,7 @@ class CollectSpec:
             from iris_vision.envs.graph_reach import make_env_args
 
             return make_env_args()
-        from iris_vision.envs.robosuite_env import make_env_args
+        from iris_vision.envs.robosuite_tasks import make_env_args
 
         return make_env_args(self.task, robot=self.robot)
 

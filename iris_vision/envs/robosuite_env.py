@@ -10,66 +10,15 @@ from __future__ import annotations
 import contextlib
 import copy
 import inspect
-import json
 import logging
-from typing import Any
 
 import numpy as np
 
+from iris_vision.envs.robosuite_tasks import ROBOSUITE_ENV_TYPE
 from iris_vision.render.cameras import with_camera
 from iris_vision.render.renderer import RenderSpec, SceneRenderer
 
-TASKS = {"lift": "Lift", "can": "PickPlaceCan"}
-ROBOSUITE_ENV_TYPE = 1  # robomimic's EnvType.ROBOSUITE_TYPE
-CONTROL_FREQ = 20
-
 log = logging.getLogger(__name__)
-
-
-def make_env_args(
-    task: str = "lift",
-    robot: str = "Panda",
-    camera: str = "frontview",
-    size: int = 128,
-    control_freq: int = CONTROL_FREQ,
-) -> dict[str, Any]:
-    """robomimic-style env_args for a task: enough to rebuild the environment from a dataset alone."""
-    if task not in TASKS:
-        raise ValueError(f"unknown task {task!r}; choose one of {sorted(TASKS)}")
-    from robosuite.controllers import load_composite_controller_config
-
-    return {
-        "env_name": TASKS[task],
-        "type": ROBOSUITE_ENV_TYPE,
-        "env_kwargs": {
-            "robots": [robot],
-            "controller_configs": load_composite_controller_config(controller="BASIC", robot=robot),
-            "control_freq": control_freq,
-            "reward_shaping": False,
-            "ignore_done": True,
-            "hard_reset": False,
-            "has_renderer": False,
-            "has_offscreen_renderer": False,
-            "use_object_obs": True,
-            "use_camera_obs": False,
-            "camera_names": [camera],
-            "camera_heights": size,
-            "camera_widths": size,
-        },
-    }
-
-
-def env_args_to_json(env_args: dict) -> str:
-    return json.dumps(env_args, sort_keys=True)
-
-
-def env_args_from_json(text: str) -> dict:
-    env_args = json.loads(text)
-    if not isinstance(env_args, dict) or "env_name" not in env_args:
-        raise ValueError("env_args must be a JSON object with at least 'env_name'")
-    env_args.setdefault("type", ROBOSUITE_ENV_TYPE)
-    env_args.setdefault("env_kwargs", {})
-    return env_args
 
 
 def _robosuite_kwargs(env_args: dict) -> dict:

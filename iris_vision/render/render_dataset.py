@@ -22,9 +22,9 @@ from pathlib import Path
 import h5py
 import numpy as np
 
+from iris_vision.data.checks import load_demo_model, make_env
 from iris_vision.data.files import atomic_output, check_new_output, output_lock
 from iris_vision.data.robomimic_hdf5 import DatasetError, demo_names, open_dataset, write_array
-from iris_vision.envs.checks import load_demo_model, make_env
 from iris_vision.render.renderer import RenderSpec
 
 PROGRESS_EVERY = 10  # frames between progress ticks from a worker
