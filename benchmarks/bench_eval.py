@@ -92,9 +92,10 @@ def main(argv: list[str] | None = None) -> int:
     import torch
     from bench_eval import Recording, build_policy  # importable by the spawned workers under this name
 
+    from iris_vision.envs import make_env
     from iris_vision.eval.config import EvalConfig
     from iris_vision.eval.evaluate import evaluate
-    from iris_vision.eval.rollout import Observer, make_env
+    from iris_vision.eval.rollout import Observer
 
     torch.set_num_threads(1)
     source = functools.partial(build_policy, args.ckpt, None if args.ckpt else args.landmark_ckpt, tuple(args.overrides))

@@ -6,10 +6,10 @@ import os
 import signal
 import time
 
+import evaluate as evaluate_script
 import numpy as np
 import pytest
 
-import evaluate as evaluate_script
 from iris_vision.envs.graph_reach import GOAL, make_env_args
 from iris_vision.eval.config import EvalConfig
 from iris_vision.eval.evaluate import evaluate, read_traces, write_outputs
@@ -111,6 +111,7 @@ def image_iris(rendered_lift_file, tmp_path_factory):
     """(policy checkpoint, landmark checkpoint): IRIS on landmarks of live-rendered 128x128 frames."""
     import pretrain_landmarks
     from iris_helpers import tiny_config
+
     from iris_vision.training.run import train
 
     d = tmp_path_factory.mktemp("image_iris")
@@ -172,8 +173,8 @@ def test_image_proprio_rollout_adds_the_robot_state_to_live_landmarks(image_iris
     from iris_helpers import tiny_config
 
     from iris_vision.algos import load_policy
-    from iris_vision.data.sequence import PROPRIO_KEYS
     from iris_vision.envs.robosuite_env import RobosuiteEnv
+    from iris_vision.envs.robosuite_tasks import PROPRIO_KEYS
     from iris_vision.eval.config import EvaluationError
     from iris_vision.eval.rollout import Observer
     from iris_vision.training.run import train

@@ -3,11 +3,11 @@
 import numpy as np
 import pytest
 import torch
+from iris_helpers import write_lines
 
 from iris_vision.algos.value import window_transition
 from iris_vision.data.robomimic_hdf5 import DatasetError
 from iris_vision.data.sequence import DataConfig, SequenceDataModule
-from iris_helpers import write_lines
 
 
 @pytest.fixture
@@ -137,7 +137,7 @@ def _robot_file(path, lengths=(40, 30), proprio: bool = True):
 
 
 def test_observation_mode_sets_the_keys_and_input_width(tmp_path):
-    from iris_vision.data.sequence import PROPRIO_KEYS
+    from iris_vision.envs.robosuite_tasks import PROPRIO_KEYS
 
     path = _robot_file(tmp_path / "robot.hdf5")
     image = SequenceDataModule(DataConfig(path=str(path), obs_mode="image", seq_length=4))

@@ -18,22 +18,28 @@ from pathlib import Path
 import h5py
 import numpy as np
 
+from iris_vision import envs
 from iris_vision.data.robomimic_hdf5 import DatasetError, demo_names
-from iris_vision.envs.graph_reach import ENV_TYPE as GRAPH_REACH_TYPE
+from iris_vision.envs.robosuite_tasks import ROBOSUITE_ENV_TYPE
 
 ENV_ARGS_KEY = "data.attrs/env_args"
-ROBOSUITE_ENV_TYPE = 1  # robomimic's EnvType.ROBOSUITE_TYPE (robosuite_env's, without importing robosuite and mujoco)
 
 
 def _first_line(e: BaseException) -> str:
     return f"{type(e).__name__}: {(str(e).strip().splitlines() or ['no message'])[0][:160]}"
 
 
-def make_env(path: str | os.PathLike, env_args: dict, render=None):
-    """The RobosuiteEnv that `env_args` (of the file at `path`) describe, or a DatasetError saying
-    which environment or robot this robosuite lacks, or what else it refused."""
+def env_for_file(path: str | os.PathLike, env_args: dict, render=None):
+    """The environment that `env_args` (of the file at `path`) describe (envs.make_env), or a
+    DatasetError saying which environment or robot robosuite lacks, or what else it refused."""
+    if envs.is_graph_reach(env_args):
+        try:
+            return envs.make_env(env_args, render)
+        except TypeError as e:  # env_kwargs that GraphReachEnv does not take
+            raise DatasetError(path, f"Graph Reach cannot be built from env_args ({_first_line(e)})",
+                               "correct data.attrs['env_args'] env_kwargs to max_step and goal_radius", key=ENV_ARGS_KEY) from None
     # robosuite_env first: importing it picks the GL backend, which must happen before mujoco loads.
-    from iris_vision.envs.robosuite_env import RobosuiteEnv  # isort: skip
+    import iris_vision.envs.robosuite_env  # noqa: F401  # isort: skip
     import robosuite  # isort: skip
     from robosuite.environments.base import REGISTERED_ENVS  # isort: skip
     from robosuite.robots import ROBOT_CLASS_MAPPING  # isort: skip
@@ -50,7 +56,7 @@ def make_env(path: str | os.PathLike, env_args: dict, render=None):
             raise DatasetError(path, f"env_args names robot {robot!r}, which robosuite {version} lacks",
                                f"name one it has ({', '.join(sorted(ROBOT_CLASS_MAPPING))})", key=ENV_ARGS_KEY)
     try:
-        return RobosuiteEnv(env_args, render=render)
+        return envs.make_env(env_args, render)
     # Broad on purpose: robosuite reports bad env_kwargs as whatever its code hit first.
     except Exception as e:  # noqa: BLE001
         raise DatasetError(path, f"robosuite {version} cannot build the environment env_args describe ({_first_line(e)})",
@@ -81,11 +87,7 @@ def load_demo_model(env, path: str | os.PathLike, demo: str, model_file: str | N
 
 def action_dim(path: str | os.PathLike, env_args: dict) -> int:
     """Width of the action the environment `env_args` names takes (building it, for robosuite)."""
-    if env_args.get("type") == GRAPH_REACH_TYPE:
-        from iris_vision.envs.graph_reach import GraphReachEnv
-
-        return GraphReachEnv(**env_args.get("env_kwargs", {})).action_dim
-    env = make_env(path, env_args)
+    env = env_for_file(path, env_args)
     try:
         return env.action_dim
     finally:
@@ -108,7 +110,7 @@ def _render_state(path: str, env_args: dict, demo: str, model_file: str, states:
     """A frame of a demo's first state (in a worker process): errors in its env_args or model are DatasetErrors."""
     from iris_vision.render.renderer import RenderSpec
 
-    env = make_env(path, env_args, render=RenderSpec(**spec))
+    env = env_for_file(path, env_args, render=RenderSpec(**spec))
     try:
         load_demo_model(env, path, demo, model_file, states)
         env.set_state(states[0])

@@ -19,6 +19,7 @@ import h5py
 from iris_vision.data.files import atomic_output, check_new_output, output_lock
 from iris_vision.data.masks import make_masks
 from iris_vision.data.robomimic_hdf5 import DatasetError, Demo, read_demo, write_demo, write_masks
+from iris_vision.envs import make_env
 from iris_vision.workers import TaskPool
 
 TASKS = ("lift", "can", "graph_reach")
@@ -70,14 +71,7 @@ def _init_worker(spec: CollectSpec, report=None) -> None:
 
 def _env(spec: CollectSpec):
     if _worker.get("env") is None:
-        if spec.task == "graph_reach":
-            from iris_vision.envs.graph_reach import GraphReachEnv
-
-            _worker["env"] = GraphReachEnv()
-        else:
-            from iris_vision.envs.robosuite_env import RobosuiteEnv
-
-            _worker["env"] = RobosuiteEnv(spec.env_args())  # no camera: collection never renders
+        _worker["env"] = make_env(spec.env_args())  # no RenderSpec: collection never renders
     return _worker["env"]
 
 

@@ -24,6 +24,7 @@ import numpy as np
 import torch
 from torch.utils.data import DataLoader, IterableDataset
 
+from iris_vision import envs
 from iris_vision.data.robomimic_hdf5 import (
     DatasetError,
     demo_names,
@@ -33,37 +34,34 @@ from iris_vision.data.robomimic_hdf5 import (
     read_env_args,
     read_masks,
 )
-from iris_vision.envs.graph_reach import ENV_TYPE as GRAPH_REACH_TYPE
 from landmark.encoder import file_sha256
 
-ROBOSUITE_LOW_DIM_KEYS = ["robot0_eef_pos", "robot0_eef_quat", "robot0_gripper_qpos", "object-state"]
 # robomimic's robosuite wrapper stores robosuite's "object-state" as "object" (the same values), so
 # files made by its dataset_states_to_obs.py have that name: robomimic's name -> robosuite's.
 ROBOMIMIC_KEY_ALIASES = {"object": "object-state"}
-GRAPH_REACH_KEYS = ["agent_pos"]
 LANDMARK_KEY = "landmarks"
-# The robot's own state beside the landmarks, as robomimic's image policies observe it (no object
-# state: where the object is must still come from the pixels).
-PROPRIO_KEYS = ["robot0_eef_pos", "robot0_eef_quat", "robot0_gripper_qpos"]
 # What a policy observes (`--obs`): low-dim state keys; landmarks of frames only (the paper's
 # setting); or landmarks plus the robot's proprioception.
 OBS_MODES = ("low_dim", "image", "image_proprio")
 IMAGE_MODES = ("image", "image_proprio")  # modes that read frames: live rendering, a landmark encoder
 
 
-def mode_keys(mode: str) -> list[str] | None:
-    """The observation keys a mode fixes, in the order they are concatenated; None for low_dim (the config's keys)."""
+def mode_keys(mode: str, env_args: dict) -> list[str] | None:
+    """The observation keys a mode fixes, in the order they are concatenated; None for low_dim (the config's keys).
+    image_proprio adds the environment's proprioception keys (iris_vision.envs) to the landmarks."""
     if mode not in OBS_MODES:
         raise ValueError(f"obs mode {mode!r}: choose one of {', '.join(OBS_MODES)}")
-    return {"image": [LANDMARK_KEY], "image_proprio": [LANDMARK_KEY, *PROPRIO_KEYS]}.get(mode)
+    if mode == "image_proprio" and not envs.proprio_keys(env_args):
+        raise ValueError(f"--obs image_proprio: {env_args.get('env_name')} has no proprioception to observe beside the "
+                         "landmarks; train with --obs image")
+    return {"image": [LANDMARK_KEY], "image_proprio": [LANDMARK_KEY, *envs.proprio_keys(env_args)]}.get(mode)
 
 
 def default_obs_keys(env_args: dict, stored: Iterable[str] = ()) -> list[str]:
-    """Low-dim state keys by task: the agent's position on Graph Reach; eef pose, gripper and object state on robosuite.
-    With `stored` (a demo's obs keys), a key the file holds under robomimic's name is asked for by that name."""
-    if env_args.get("type") == GRAPH_REACH_TYPE:
-        return list(GRAPH_REACH_KEYS)
-    keys, stored = list(ROBOSUITE_LOW_DIM_KEYS), set(stored)
+    """The environment's low-dim state keys (iris_vision.envs): the agent's position on Graph Reach; eef pose,
+    gripper and object state on robosuite. With `stored` (a demo's obs keys), a key the file holds under
+    robomimic's name is asked for by that name."""
+    keys, stored = envs.low_dim_keys(env_args), set(stored)
     for theirs, ours in ROBOMIMIC_KEY_ALIASES.items():
         if ours not in stored and theirs in stored:
             keys[keys.index(ours)] = theirs
@@ -101,7 +99,7 @@ class ObsSpec:
     def to_dict(self) -> dict:
         return asdict(self)
 
-    def check_matches(self, other: "ObsSpec", where: str | os.PathLike) -> None:
+    def check_matches(self, other: ObsSpec, where: str | os.PathLike) -> None:
         """Raise a DatasetError for another observation mode, or naming the first key whose width
         differs (checkpoint vs data)."""
         if self.mode != other.mode:
@@ -167,7 +165,7 @@ def _read_obs(g: h5py.Group, path, name: str, key: str, mode: str = "low_dim") -
         if key == LANDMARK_KEY:
             fix = "encode the frames first (obs/landmarks) or pass --landmark-ckpt"
         elif mode == "image_proprio":
-            fix = (f"--obs image_proprio needs the robot's proprioception {PROPRIO_KEYS} beside the frames: render "
+            fix = ("--obs image_proprio needs the robot's proprioception beside the frames: render "
                    "from a file that stores them (scripts/render_images.py keeps every obs key), or train with --obs image")
         else:
             fix = "choose keys the file has with --set data.obs_keys=[...]"
@@ -314,7 +312,7 @@ class SequenceDataModule(L.LightningDataModule):
             first = f["data"][demo_names(f)[0]]
             stored_keys = list(first["obs"].keys()) if "obs" in first else []
         camera = image_size = ckpt = sha = render = None
-        keys = mode_keys(cfg.obs_mode)  # raises for an unknown mode
+        keys = mode_keys(cfg.obs_mode, env_args)  # raises for an unknown mode
         if cfg.obs_mode in IMAGE_MODES:
             render = json.loads(data_attrs["render_spec"]) if "render_spec" in data_attrs else None
             if encoder is not None:

@@ -17,6 +17,9 @@ MAX_STEP = 0.0029  # world units per step at full action (sets the mean demo len
 GOAL_RADIUS = 0.1
 ENV_NAME = "GraphReach"
 ENV_TYPE = 100  # not a robomimic type: this project's own environment
+LOW_DIM_KEYS = ("agent_pos",)
+PROPRIO_KEYS = ()  # a point agent: its position is all its state, so there is nothing beside the landmarks
+TRACE_KEY = "agent_pos"
 
 
 def grid_points() -> np.ndarray:
@@ -68,6 +71,9 @@ class GraphReachEnv:
     def reset_to(self, model_file: str | None, state: np.ndarray) -> None:
         """The robosuite-style reset; there is no model to load."""
         self.set_state(state)
+
+    def close(self) -> None:
+        """Nothing to release (drawn in numpy); every environment has close()."""
 
     @property
     def rerenders(self) -> int:

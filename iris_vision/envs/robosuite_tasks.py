@@ -8,6 +8,11 @@ from typing import Any
 TASKS = {"lift": "Lift", "can": "PickPlaceCan"}
 ROBOSUITE_ENV_TYPE = 1  # robomimic's EnvType.ROBOSUITE_TYPE
 CONTROL_FREQ = 20
+LOW_DIM_KEYS = ("robot0_eef_pos", "robot0_eef_quat", "robot0_gripper_qpos", "object-state")
+# The robot's own state beside the landmarks, as robomimic's image policies observe it (no object
+# state: where the object is must still come from the pixels).
+PROPRIO_KEYS = ("robot0_eef_pos", "robot0_eef_quat", "robot0_gripper_qpos")
+TRACE_KEY = "robot0_eef_pos"  # the end effector
 
 
 def make_env_args(

@@ -16,12 +16,12 @@ from pathlib import Path
 
 import numpy as np
 
-from iris_vision import interrupts
+from iris_vision import envs, interrupts
 from iris_vision.data.files import atomic_output
 from iris_vision.eval.config import EvalConfig, task_horizon
 from iris_vision.eval.metrics import EpisodeResult, summarize
 from iris_vision.eval.pool import run_pool
-from iris_vision.eval.rollout import GroupResult, PolicySource, Runner, check_obs_mode, load_source, trace_key_for
+from iris_vision.eval.rollout import GroupResult, PolicySource, Runner, check_obs_mode, load_source
 from iris_vision.eval.video import contact_sheet
 from iris_vision.gl_backend import select_backend
 from landmark.progress import progress_bar
@@ -98,7 +98,7 @@ def evaluate(source: PolicySource, cfg: EvalConfig | None = None, env_args: dict
     results = sorted((r for g in done for r in g.episodes), key=lambda r: r.index)
     traces = {k: v for g in done for k, v in g.traces.items()}
     sheet = {k: v for g in done for k, v in g.sheet_rows.items()}
-    return Evaluation(summarize(results, wall), results, traces, sheet, trace_key_for(env_args), horizon)
+    return Evaluation(summarize(results, wall), results, traces, sheet, envs.trace_key(env_args), horizon)
 
 
 def _json_safe(x):

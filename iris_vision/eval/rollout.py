@@ -21,18 +21,22 @@ import traceback
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Union
+from typing import Any
 
 import numpy as np
+import torch
 
-from iris_vision.envs.graph_reach import ENV_TYPE as GRAPH_REACH_TYPE
+from iris_vision import envs
+from iris_vision.algos import load_policy
+from iris_vision.data.sequence import IMAGE_MODES, LANDMARK_KEY, OBS_MODES, ROBOMIMIC_KEY_ALIASES
 from iris_vision.eval.config import EvalConfig, EvaluationError
 from iris_vision.eval.metrics import EpisodeResult
+from iris_vision.eval.video import annotate, caption, thumbnails, write_mp4
 
 PROGRESS_EVERY = 50  # steps between progress messages from a worker (the hang timeout's heartbeat)
 MAX_VIDEO_FRAMES = 1000  # longer episodes are subsampled in time (Graph Reach runs ~10^4 steps)
 
-PolicySource = Union[str, os.PathLike, Callable[[], Any]]  # a checkpoint, or a picklable factory
+PolicySource = str | os.PathLike | Callable[[], Any]  # a checkpoint, or a picklable factory
 
 
 # ------------------------------------------------------------------------------------------------
@@ -41,30 +45,16 @@ PolicySource = Union[str, os.PathLike, Callable[[], Any]]  # a checkpoint, or a 
 def load_source(source: PolicySource):
     if callable(source):
         return source()
-    from iris_vision.algos import load_policy
-
     path = Path(source)
     if not path.exists():
         raise EvaluationError(f"{path}: no such checkpoint; train one with scripts/train_iris.py")
     return load_policy(path)
 
 
-def make_env(env_args: dict, render):
-    if env_args.get("type") == GRAPH_REACH_TYPE:
-        from iris_vision.envs.graph_reach import GraphReachEnv
-
-        return GraphReachEnv(**env_args.get("env_kwargs", {}), image_size=render.size)
-    from iris_vision.envs.robosuite_env import RobosuiteEnv
-
-    return RobosuiteEnv(env_args, render=render)
-
-
 def check_obs_mode(spec, expected: str | None, where: str = "the policy") -> str:
     """The policy's observation mode, after refusing one this evaluator does not know or one other
     than `expected`: a policy acts only on the inputs it was trained on (an image policy's 32
     landmarks are not an image_proprio policy's 41 inputs, and neither is a low-dim state)."""
-    from iris_vision.data.sequence import OBS_MODES
-
     mode = getattr(spec, "mode", "low_dim")  # policy factories (scripted policies) may name keys only
     if mode not in OBS_MODES:
         raise EvaluationError(f"{where}: observation mode {mode!r} is unknown to this evaluator (it knows {', '.join(OBS_MODES)})")
@@ -88,7 +78,7 @@ class Observer:
     image_proprio policy's proprioception) through from the step observation."""
 
     def __init__(self, policy, cfg: EvalConfig):
-        from iris_vision.data.sequence import IMAGE_MODES, LANDMARK_KEY, ROBOMIMIC_KEY_ALIASES
+        # Here, not at the top: the renderer picks the GL backend as it loads, after evaluate() chose one.
         from iris_vision.render.renderer import RenderSpec
 
         spec = policy.spec
@@ -175,8 +165,6 @@ def run_group(policy, observer: Observer, envs: list, items: list[tuple[int, int
 
     An episode ends at its first success or after `settings.horizon` steps; a finished environment
     keeps its last observation in the batch (the policy's batch shape stays fixed) but is not stepped."""
-    import torch
-
     horizon, trace_key = settings.horizon, settings.trace_key
     n = len(items)
     start = time.perf_counter()
@@ -229,14 +217,7 @@ def run_group(policy, observer: Observer, envs: list, items: list[tuple[int, int
     return GroupResult(results, {items[i][0]: np.stack(v) for i, v in traces.items()}, sheet)
 
 
-def trace_key_for(env_args: dict) -> str:
-    """The position kept per step for path plots: the agent on Graph Reach, the end effector on robosuite."""
-    return "agent_pos" if env_args.get("type") == GRAPH_REACH_TYPE else "robot0_eef_pos"
-
-
 def _write_video(rec: _Recording, result: EpisodeResult, video_dir: str | None) -> np.ndarray:
-    from iris_vision.eval.video import annotate, caption, thumbnails, write_mp4
-
     frames = annotate(np.stack(rec.frames), np.stack(rec.landmarks) if rec.landmarks else None,
                       np.stack(rec.goals) if rec.goals else None)
     if video_dir is not None:
@@ -255,17 +236,16 @@ class Runner:
         self.observer = Observer(self.policy, cfg)
         self.env_args = env_args
         self.settings = RolloutSettings(horizon, frozenset(range(cfg.video)), str(Path(cfg.out) / "videos") if cfg.out else None,
-                                        trace_key_for(env_args), cfg.precision)
+                                        envs.trace_key(env_args), cfg.precision)
         self.envs: list = []
 
     def ensure_envs(self, n: int) -> None:
         while len(self.envs) < n:
-            self.envs.append(make_env(self.env_args, self.observer.render))
+            self.envs.append(envs.make_env(self.env_args, self.observer.render))
 
     def close_envs(self) -> None:
         for env in self.envs:
-            if hasattr(env, "close"):
-                env.close()
+            env.close()
         self.envs = []
 
     def run(self, items: list[tuple[int, int]], on_steps: Callable[[int], None] | None = None) -> GroupResult:

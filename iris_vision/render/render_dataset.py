@@ -22,7 +22,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from iris_vision.data.checks import load_demo_model, make_env
+from iris_vision.data.checks import env_for_file, load_demo_model
 from iris_vision.data.files import atomic_output, check_new_output, output_lock
 from iris_vision.data.robomimic_hdf5 import DatasetError, demo_names, open_dataset, write_array
 from iris_vision.render.renderer import RenderSpec
@@ -65,13 +65,8 @@ def _init_worker(src: str, spec: RenderSpec, backend: str, threads: int | None, 
 
 
 def _worker_env(env_args: dict):
-    if _worker["env"] is None:
-        from iris_vision.envs import graph_reach
-
-        if env_args["env_name"] == graph_reach.ENV_NAME:
-            _worker["env"] = graph_reach.GraphReachEnv(image_size=_worker["spec"].size)
-        else:
-            _worker["env"] = make_env(_worker["src"], env_args, render=_worker["spec"])  # unknown env or robot: a DatasetError
+    if _worker["env"] is None:  # unknown env or robot: a DatasetError
+        _worker["env"] = env_for_file(_worker["src"], env_args, render=_worker["spec"])
     return _worker["env"]
 
 
