@@ -44,7 +44,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {bad}", file=sys.stderr)
         return 2
 
-    from iris_vision.data.collect import CollectSpec, collect
+    from iris_vision.demos.collect import CollectSpec, collect
 
     spec = CollectSpec(task=args.task, policy=args.policy, robot=args.robot, seed=args.seed, random_steps=args.steps)
     num = DEFAULT_DEMOS[args.task] if args.num_demos is None else args.num_demos

@@ -23,7 +23,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--quiet", action="store_true")
     args = p.parse_args(argv)
 
-    from iris_vision.data.encode_landmarks import encode_dataset
+    from iris_vision.datasets.encode_landmarks import encode_dataset
     from landmark import LandmarkEncoder
 
     try:

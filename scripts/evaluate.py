@@ -66,7 +66,7 @@ def main(argv: list[str] | None = None) -> int:
     from iris_vision.eval.config import HORIZONS_FILE, EvaluationError, load_eval_config
     from iris_vision.eval.evaluate import evaluate, write_outputs
     from iris_vision.eval.metrics import length_text, one_line
-    from iris_vision.eval.report import dataset_row
+    from iris_vision.experiment.report import dataset_row
 
     ckpts = [Path(c) for c in args.ckpt]
     rows, errors = [], 0

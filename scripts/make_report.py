@@ -17,7 +17,7 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("run_dir")
     args = p.parse_args(argv)
-    from iris_vision.eval.report import make_report
+    from iris_vision.experiment.report import make_report
 
     try:
         out = make_report(args.run_dir)

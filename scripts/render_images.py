@@ -54,7 +54,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
 
     from iris_vision.data.robomimic_hdf5 import DatasetError
-    from iris_vision.render.render_dataset import render_dataset
+    from iris_vision.datasets.render_frames import render_dataset
     from iris_vision.render.renderer import RenderSpec
 
     camera, size = args.camera or "frontview", args.size or 128

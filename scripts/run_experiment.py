@@ -36,8 +36,8 @@ def main(argv: list[str] | None = None) -> int:
 
     from iris_vision.data.robomimic_hdf5 import DatasetError
     from iris_vision.eval.config import EvaluationError
-    from iris_vision.eval.experiment import RunErrors, load_experiment, run_experiment
-    from iris_vision.eval.report import make_report
+    from iris_vision.experiment.report import make_report
+    from iris_vision.experiment.runner import RunErrors, load_experiment, run_experiment
 
     try:
         cfg = load_experiment(args.config, args.overrides)

@@ -33,8 +33,8 @@ def lift_env_args():
 @pytest.fixture(scope="session")
 def random_lift_file(tmp_path_factory, lift_env_args):
     """Two short random-action Lift demos with states, model_file, final_state and next_obs, as collect writes them."""
-    from iris_vision.data.collect_random import random_demo
     from iris_vision.data.robomimic_hdf5 import write_dataset
+    from iris_vision.demos.random_policy import random_demo
     from iris_vision.envs.robosuite_env import RobosuiteEnv
 
     env = RobosuiteEnv(lift_env_args)

@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 from conftest import ROOT
 
-from iris_vision.data.collect import CollectSpec, collect
 from iris_vision.data.robomimic_hdf5 import demo_names, open_dataset, read_demo, read_masks
+from iris_vision.demos.collect import CollectSpec, collect
 from iris_vision.envs.graph_reach import GOAL, GOAL_RADIUS, START, GraphReachEnv, grid_points
 
 COLLECT = str(ROOT / "scripts" / "collect_demos.py")

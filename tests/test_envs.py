@@ -132,7 +132,7 @@ def test_framed_camera_is_upright_and_keeps_the_workspace_in_frame(task):
     than robosuite's frontview."""
     import mujoco
 
-    from iris_vision.data.collect import CollectSpec, run_attempt
+    from iris_vision.demos.collect import CollectSpec, run_attempt
     from iris_vision.render.cameras import FRAMED_CAMERA, pixels_per_cm, project, with_camera
 
     spec = RenderSpec(camera=FRAMED_CAMERA, fast=False)

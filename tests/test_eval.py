@@ -292,7 +292,7 @@ def test_experiment_protocol_refuses_leaks_and_ambiguous_rules(tmp_path):
     import run_experiment
     import yaml
 
-    from iris_vision.eval.experiment import TRAIN_EVAL_SEED, load_experiment, selected_checkpoint
+    from iris_vision.experiment.runner import TRAIN_EVAL_SEED, load_experiment, selected_checkpoint
 
     base = {"name": "p", "dataset": "d.hdf5", "algos": ["bc"], "seeds": [0], "subsets": ["train"], "eval_every": 5,
             "select": "best", "train_eval": {"episodes": 10}, "final_eval": {"episodes": 50, "seed": 1000}}

@@ -10,10 +10,10 @@ import time
 import h5py
 import numpy as np
 import pytest
-
 from conftest import ROOT, assert_same, contents
+
 from iris_vision.envs.robosuite_env import RobosuiteEnv
-from iris_vision.render.renderer import NOISE_THRESHOLD, RenderSpec, SceneRenderer, CorruptFrameError, frame_noise
+from iris_vision.render.renderer import NOISE_THRESHOLD, CorruptFrameError, RenderSpec, SceneRenderer, frame_noise
 
 SCRIPT = str(ROOT / "scripts" / "render_images.py")
 
@@ -160,8 +160,8 @@ def test_landmark_ckpt_picks_its_camera_and_size(random_lift_file, tmp_path, cap
 def uneven_lift_file(tmp_path_factory, lift_env_args):
     """A 150-step and a 12-step random Lift demo: with two workers (longest first), the short one is
     done while the long one is still being rendered."""
-    from iris_vision.data.collect_random import random_demo
     from iris_vision.data.robomimic_hdf5 import write_dataset
+    from iris_vision.demos.random_policy import random_demo
 
     env = RobosuiteEnv(lift_env_args)
     demos = [random_demo(env, steps=n, seed=s) for s, n in ((2, 150), (3, 12))]

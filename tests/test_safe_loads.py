@@ -21,7 +21,7 @@ from conftest import ROOT, sha256
 from iris_helpers import tiny_config, write_lines
 
 from iris_vision.algos import load_policy
-from iris_vision.data.encode_landmarks import encode_dataset
+from iris_vision.datasets.encode_landmarks import encode_dataset
 from iris_vision.training.callbacks import AtomicCheckpointIO
 from iris_vision.training.run import train
 from landmark.checkpoints import CheckpointError

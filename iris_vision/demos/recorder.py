@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from iris_vision.data.collect_random import low_dim_obs, stack_obs
 from iris_vision.data.robomimic_hdf5 import Demo
+from iris_vision.demos.random_policy import low_dim_obs, stack_obs
 
 
 class Succeeded(Exception):

@@ -78,7 +78,7 @@ def _env(spec: CollectSpec):
 def run_attempt(spec: CollectSpec, env, k: int) -> Demo | None:
     seed = spec.attempt_seed(k)
     if spec.policy == "random":
-        from iris_vision.data.collect_random import random_demo
+        from iris_vision.demos.random_policy import random_demo
 
         return random_demo(env, spec.random_steps, seed=seed)
     if spec.task == "graph_reach":

@@ -34,7 +34,7 @@ import yaml
 from iris_vision.eval.config import EvalConfig, EvaluationError, load_eval_config
 from iris_vision.eval.evaluate import Evaluation, checkpoint_evaluator, evaluate, write_outputs
 from iris_vision.eval.metrics import one_line
-from iris_vision.eval.report import subset_dir
+from iris_vision.experiment.report import subset_dir
 from landmark.checkpoints import load_checkpoint
 from landmark.config import save_config
 
