@@ -63,6 +63,7 @@ def main(argv: list[str] | None = None) -> int:
 
     from iris_vision.algos.config import apply_override, load_config
     from iris_vision.data.robomimic_hdf5 import DatasetError
+    from iris_vision.eval.evaluate import rollout_evaluator
     from iris_vision.training.run import train
 
     shorthand = [f"train.seed={args.seed}"] if args.seed is not None else []
@@ -76,8 +77,10 @@ def main(argv: list[str] | None = None) -> int:
                 apply_override(cfg, o)
         else:
             cfg = load_config(args.algo, args.config, args.overrides + shorthand)
+        # train.eval_every > 0: the periodic checkpoints are scored by closed-loop rollouts (cfg's `rollout:`)
+        scorer = rollout_evaluator(cfg) if int(cfg["train"]["eval_every"]) > 0 else None
         train(cfg, args.dataset, args.out, obs_mode=args.obs, landmark_ckpt=args.landmark_ckpt, resume=args.resume,
-              progress=not args.quiet)
+              evaluate=scorer, progress=not args.quiet)
     except (DatasetError, FileNotFoundError, FileExistsError, KeyError, ValueError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2

@@ -36,9 +36,9 @@ def register(name: str):
     return wrap
 
 
-def algo_class(name: str) -> type["PolicyModule"]:
-    import iris_vision.algos  # noqa: F401  (imports every algorithm module, which registers it)
-
+def algo_class(name: str) -> type[PolicyModule]:
+    # Every algorithm is registered by now: importing this module ran iris_vision/algos/__init__.py
+    # first, which imports each algorithm module.
     if name not in ALGOS:
         raise ValueError(f"unknown algorithm {name!r}; choose one of {sorted(ALGOS)}")
     return ALGOS[name]

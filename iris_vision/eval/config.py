@@ -60,3 +60,8 @@ def load_eval_config(path: str | os.PathLike = HORIZONS_FILE, overrides: list[st
     data.update({k: v for k, v in fields.items() if v is not None})
     return EvalConfig(**data)
 
+
+def seed_range(section: dict) -> tuple[int, int]:
+    """(first seed, episodes) of an evaluation section, configs/eval.yaml filling what it leaves out."""
+    base = load_eval_config()
+    return int(section.get("seed", base.seed)), int(section.get("episodes", base.episodes))

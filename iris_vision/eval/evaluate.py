@@ -146,3 +146,10 @@ def checkpoint_evaluator(cfg: EvalConfig, env_args: dict | None = None) -> Calla
         return {k: float(v) for k, v in ev.metrics.items()}
 
     return run
+
+
+def rollout_evaluator(cfg: dict, progress: bool = False) -> Callable[[str], dict[str, float]]:
+    """The built-in evaluate(checkpoint) -> Table I metrics: the evaluator, in this process, on cfg['rollout']."""
+    r = cfg["rollout"]
+    return checkpoint_evaluator(EvalConfig(episodes=int(r["episodes"]), seed=int(r["seed"]), horizon=int(r["horizon"]),
+                                           num_envs=int(r["num_envs"]), workers=0, progress=progress))

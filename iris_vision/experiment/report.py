@@ -25,6 +25,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import yaml  # noqa: E402
 
+from iris_vision.eval.config import seed_range  # noqa: E402
 from iris_vision.eval.metrics import GAMMA  # noqa: E402
 
 SUBSET_NAMES = {"best_10": "best 10 %", "best_50": "best 50 %", "train": "train split", "all": "all"}
@@ -178,7 +179,6 @@ def graph_reach_paths(runs: list[Run], dataset: str | os.PathLike, subset: str, 
 def selection_rule(cfg: dict) -> str:
     """The experiment's checkpoint rule in words, with the instances the selection was scored on.
     An experiment.yaml from before `select` existed used best.ckpt whenever eval_every > 0."""
-    from iris_vision.experiment.runner import seed_range
 
     select = cfg.get("select") or ("best" if cfg.get("eval_every") else "final")
     if select != "best":
@@ -203,7 +203,6 @@ def make_report(run_dir: str | os.PathLike) -> Path:
     """Write RUN/report.md (and the PNGs it links); returns the markdown path."""
     from iris_vision.data.files import atomic_output
     from iris_vision.envs.graph_reach import ENV_NAME
-    from iris_vision.experiment.runner import seed_range
 
     run_dir = Path(run_dir)
     cfg_path = run_dir / "experiment.yaml"

@@ -31,7 +31,7 @@ from pathlib import Path
 
 import yaml
 
-from iris_vision.eval.config import EvalConfig, EvaluationError, load_eval_config
+from iris_vision.eval.config import EvalConfig, EvaluationError, load_eval_config, seed_range
 from iris_vision.eval.evaluate import Evaluation, checkpoint_evaluator, evaluate, write_outputs
 from iris_vision.eval.metrics import one_line
 from iris_vision.experiment.report import subset_dir
@@ -82,12 +82,6 @@ def check_runs(cfg: dict, path: str | os.PathLike = "experiment") -> None:
         raise ValueError(f"{path}: 'algos': unknown algorithm {unknown[0]!r}; fix: choose among {', '.join(sorted(ALGOS))}")
     if cfg["obs"] not in OBS_MODES:
         raise ValueError(f"{path}: 'obs': unknown observation mode {cfg['obs']!r}; fix: choose one of {', '.join(OBS_MODES)}")
-
-
-def seed_range(section: dict) -> tuple[int, int]:
-    """(first seed, episodes) of an evaluation section, configs/eval.yaml filling what it leaves out."""
-    base = load_eval_config()
-    return int(section.get("seed", base.seed)), int(section.get("episodes", base.episodes))
 
 
 def check_protocol(cfg: dict, path: str | os.PathLike = "experiment") -> None:

@@ -43,16 +43,6 @@ def seq_length(algo: dict) -> int:
     return max(int(algo.get("horizon", 1)), int(algo.get("critic", {}).get("n_step", 1)))
 
 
-def rollout_evaluator(cfg: dict, progress: bool = False) -> Evaluate:
-    """The built-in evaluate(checkpoint) -> Table I metrics: the evaluator, in this process, on cfg['rollout']."""
-    from iris_vision.eval.config import EvalConfig
-    from iris_vision.eval.evaluate import checkpoint_evaluator
-
-    r = cfg["rollout"]
-    return checkpoint_evaluator(EvalConfig(episodes=int(r["episodes"]), seed=int(r["seed"]), horizon=int(r["horizon"]),
-                                           num_envs=int(r["num_envs"]), workers=0, progress=progress))
-
-
 def check_landmark_ckpt_matches_dataset(dataset: str | os.PathLike, landmark_ckpt: str | os.PathLike) -> None:
     """--landmark-ckpt must be the encoder that made the dataset's stored landmarks, when the dataset
     records one (data.attrs['landmark_ckpt_sha256']): otherwise the policy would embed an encoder
@@ -96,7 +86,12 @@ def train(cfg: dict, dataset: str | os.PathLike, out: str | os.PathLike, obs_mod
           landmark_ckpt: str | os.PathLike | None = None, resume: bool = False, evaluate: Evaluate | None = None,
           progress: bool = True, extra_callbacks: list[L.Callback] = ()) -> PolicyModule:
     """Train into the run directory `out` (which must not be a file, the dataset say), holding OUT.lock
-    meanwhile so that a second run on the same directory stops at once."""
+    meanwhile so that a second run on the same directory stops at once. With train.eval_every > 0,
+    `evaluate(checkpoint path) -> metrics` scores the periodic checkpoints (eval.evaluate.rollout_evaluator
+    is the closed-loop one); training knows no evaluator of its own."""
+    if int(cfg["train"]["eval_every"]) > 0 and evaluate is None:
+        raise ValueError(f"train.eval_every is {cfg['train']['eval_every']}, and no evaluate= function scores the checkpoints; "
+                         "pass one (e.g. iris_vision.eval.evaluate.rollout_evaluator(cfg)), or set train.eval_every=0")
     out = check_new_output(out, inputs=[dataset], directory=True)
     with output_lock(out):
         return _train(cfg, dataset, out, obs_mode, landmark_ckpt, resume, evaluate, progress, extra_callbacks)
@@ -157,7 +152,7 @@ def _train(cfg: dict, dataset: str | os.PathLike, out: Path, obs_mode: str, land
     ]
     callbacks += lightning_progress(progress, refresh_rate=max(1, int(t["log_every"])))  # a line per 30 s in a log file
     if int(t["eval_every"]) > 0:
-        callbacks.append(EvalCallback(evaluate or rollout_evaluator(cfg), int(t["eval_every"]), out / "eval"))
+        callbacks.append(EvalCallback(evaluate, int(t["eval_every"]), out / "eval"))
     # Checkpoints hold the state after each step, which is what resuming needs.
     warnings.filterwarnings("ignore", message=".*no pre-optimization state was saved.*")
     trainer = L.Trainer(
