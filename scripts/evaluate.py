@@ -61,7 +61,7 @@ def main(argv: list[str] | None = None) -> int:
 
     import yaml
 
-    from iris_vision.data.files import atomic_output, check_new_output
+    from iris_common.files import atomic_output, check_new_output
     from iris_vision.data.robomimic_hdf5 import DatasetError
     from iris_vision.eval.config import HORIZONS_FILE, EvaluationError, load_eval_config
     from iris_vision.eval.evaluate import evaluate, write_outputs

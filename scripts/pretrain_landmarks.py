@@ -39,8 +39,8 @@ def main(argv: list[str] | None = None) -> int:
 
     # iris_vision for what landmark/ must not know (robots, renders): the output's lock, and the
     # frames' orientation against a render of the dataset's own first state.
+    from iris_common.files import check_new_output, output_lock
     from iris_vision.data.checks import check_frames_upright
-    from iris_vision.data.files import check_new_output, output_lock
     from iris_vision.data.robomimic_hdf5 import DatasetError
     from landmark.checkpoints import CheckpointError
     from landmark.config import apply_overrides, load_config

@@ -31,7 +31,7 @@ import train_iris
 from conftest import ROOT, assert_same, contents, sha256
 from iris_helpers import write_lines
 
-from iris_vision.data.files import lock_path, output_lock, partial_path
+from iris_common.files import lock_path, output_lock, partial_path
 
 # Pretraining small enough for a second or two: 4 landmarks of a narrow network, 2 steps.
 LANDMARK_TINY = ["data.image_size=32", "data.batch_size=4", "data.valid_frames=4", "data.gap=[1,3]", "model.width=8",

@@ -21,7 +21,7 @@ from typing import Iterable
 import h5py
 import numpy as np
 
-from iris_vision.data.files import atomic_output
+from iris_common.files import atomic_output
 
 log = logging.getLogger(__name__)
 

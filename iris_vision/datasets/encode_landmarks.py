@@ -10,8 +10,8 @@ import h5py
 import numpy as np
 import torch
 
+from iris_common.files import atomic_output, check_new_output, output_lock
 from iris_vision.data.checks import check_frames_upright
-from iris_vision.data.files import atomic_output, check_new_output, output_lock
 from iris_vision.data.robomimic_hdf5 import DatasetError, demo_names, open_dataset
 from landmark.progress import progress_bar
 

@@ -22,8 +22,8 @@ from pathlib import Path
 import h5py
 import numpy as np
 
+from iris_common.files import atomic_output, check_new_output, output_lock
 from iris_vision.data.checks import env_for_file, load_demo_model
-from iris_vision.data.files import atomic_output, check_new_output, output_lock
 from iris_vision.data.robomimic_hdf5 import DatasetError, demo_names, open_dataset, write_array
 from iris_vision.render.renderer import RenderSpec
 

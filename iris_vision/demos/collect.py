@@ -16,7 +16,7 @@ from pathlib import Path
 
 import h5py
 
-from iris_vision.data.files import atomic_output, check_new_output, output_lock
+from iris_common.files import atomic_output, check_new_output, output_lock
 from iris_vision.data.masks import make_masks
 from iris_vision.data.robomimic_hdf5 import DatasetError, Demo, read_demo, write_demo, write_masks
 from iris_vision.envs import make_env

@@ -16,8 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
+from iris_common.files import atomic_output
 from iris_vision import envs, interrupts
-from iris_vision.data.files import atomic_output
 from iris_vision.eval.config import EvalConfig, task_horizon
 from iris_vision.eval.metrics import EpisodeResult, summarize
 from iris_vision.eval.pool import run_pool

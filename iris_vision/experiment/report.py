@@ -201,7 +201,7 @@ def selected_steps(runs: list[Run], subset: str, algos: list[str]) -> str:
 
 def make_report(run_dir: str | os.PathLike) -> Path:
     """Write RUN/report.md (and the PNGs it links); returns the markdown path."""
-    from iris_vision.data.files import atomic_output
+    from iris_common.files import atomic_output
     from iris_vision.envs.graph_reach import ENV_NAME
 
     run_dir = Path(run_dir)

@@ -11,8 +11,8 @@ from typing import Any, Callable
 import lightning as L
 from lightning.pytorch.utilities.exceptions import SIGTERMException
 
+from iris_common.files import atomic_output
 from iris_vision import interrupts
-from iris_vision.data.files import atomic_output
 from landmark.checkpoints import WeightsOnlyCheckpointIO
 
 

@@ -21,11 +21,11 @@ from lightning.pytorch.callbacks import ModelCheckpoint
 from lightning.pytorch.loggers import CSVLogger
 from lightning.pytorch.utilities.exceptions import SIGTERMException
 
+from iris_common.files import check_new_output, output_lock
 from iris_vision import interrupts
 from iris_vision.algos import PolicyModule, algo_class
 from iris_vision.algos.base import check_encoder_blob
 from iris_vision.data.checks import check_action_width, check_frames_upright
-from iris_vision.data.files import check_new_output, output_lock
 from iris_vision.data.robomimic_hdf5 import DatasetError, open_dataset
 from iris_vision.data.sequence import IMAGE_MODES, DataConfig, ObsSpec, SequenceDataModule
 from iris_vision.training.callbacks import AtomicCheckpointIO, EvalCallback, Evaluate, SaveOnInterrupt
