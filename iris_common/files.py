@@ -20,6 +20,8 @@ import threading
 from collections.abc import Iterable, Iterator
 from pathlib import Path
 
+from iris_common.hdf5 import DatasetError
+
 # errno values that mean "this disk cannot take the output", with what to do about each.
 _DISK_FIXES = {
     errno.ENOSPC: "free disk space, or write --out to another disk",
@@ -32,10 +34,7 @@ _DISK_FIXES = {
 
 
 def _error(path: str | os.PathLike, problem: str, fix: str) -> ValueError:
-    # Imported here: robomimic_hdf5 imports this module, and its DatasetError is the project's one
-    # "file: problem; fix" error, which the scripts report as `error: ...`.
-    from iris_vision.data.robomimic_hdf5 import DatasetError
-
+    # DatasetError: the project's one "file: problem; fix" error, which the scripts report as `error: ...`
     return DatasetError(path, problem, fix)
 
 

@@ -9,7 +9,8 @@ import numpy as np
 import torch
 from torch.utils.data import DataLoader, Dataset
 
-from landmark.frames import FrameDataError, Frames, load_frames, split_demos
+from iris_common.hdf5 import DatasetError
+from landmark.frames import Frames, load_frames, split_demos
 
 
 class FramePairs(Dataset):
@@ -69,7 +70,7 @@ class LandmarkDataModule(L.LightningDataModule):
         # Training batches drop the last partial one: with fewer frames than a batch there is no
         # batch at all, and the run would "finish" with the untrained encoder.
         if len(self.train.images) < h.batch_size:
-            raise FrameDataError(h.dataset, f"the training split ({h.train_key}: {len(self.train.names)} demos) has "
+            raise DatasetError(h.dataset, f"the training split ({h.train_key}: {len(self.train.names)} demos) has "
                                  f"{len(self.train.images)} frames, fewer than one batch of {h.batch_size}",
                                  f"add demos, or lower data.batch_size to at most {len(self.train.images)}")
 

@@ -7,22 +7,14 @@ Only what landmark training needs: `data/demo_<i>/obs/<camera>_image` (N, H, W, 
 from __future__ import annotations
 
 import os
-import re
 from dataclasses import dataclass
 from pathlib import Path
 
 import h5py
 import numpy as np
 
+from iris_common.hdf5 import DatasetError, demo_sort_key
 from landmark.progress import progress_bar
-
-
-class FrameDataError(ValueError):
-    """Where (file, demo, key), what is wrong, and how to fix it."""
-
-    def __init__(self, path: str | os.PathLike, problem: str, fix: str, demo: str | None = None, key: str | None = None):
-        where = str(path) + (f": {demo}" if demo else "") + (f": '{key}'" if key else "")
-        super().__init__(f"{where}: {problem}; fix: {fix}")
 
 
 def image_key(camera: str) -> str:
@@ -33,30 +25,25 @@ def only_camera(path: str | os.PathLike) -> str:
     """The camera whose frames the file holds (`obs/<camera>_image` of its first demo); an error unless exactly one."""
     path = Path(path)
     with _open(path) as f:
-        names = sorted(f.get("data", {}).keys(), key=_demo_order)
+        names = sorted(f.get("data", {}).keys(), key=demo_sort_key)
         if not names:
-            raise FrameDataError(path, "has no demos under data/", "a robomimic dataset keeps its demos under data/demo_<i>")
+            raise DatasetError(path, "has no demos under data/", "a robomimic dataset keeps its demos under data/demo_<i>")
         obs = f["data"][names[0]].get("obs", {})
         cameras = sorted(k[: -len("_image")] for k in obs if k.endswith("_image"))
     if len(cameras) != 1:
-        raise FrameDataError(path, f"has frames of {len(cameras)} cameras ({cameras})",
+        raise DatasetError(path, f"has frames of {len(cameras)} cameras ({cameras})",
                              "render one camera with scripts/render_images.py, or name it with --set data.camera=NAME",
                              demo=names[0], key="obs")
     return cameras[0]
 
 
-def _demo_order(name: str) -> tuple[int, str]:
-    m = re.fullmatch(r"demo_(\d+)", name)
-    return (int(m.group(1)) if m else 1 << 62, name)
-
-
 def _open(path: Path) -> h5py.File:
     if not path.exists():
-        raise FrameDataError(path, "no such file", "check the path")
+        raise DatasetError(path, "no such file", "check the path")
     try:
         return h5py.File(path, "r")
     except OSError as e:
-        raise FrameDataError(path, f"not a readable HDF5 file ({e})", "re-create the file") from None
+        raise DatasetError(path, f"not a readable HDF5 file ({e})", "re-create the file") from None
 
 
 def split_demos(path: str | os.PathLike, train_key: str, valid_key: str) -> tuple[list[str], list[str]]:
@@ -67,14 +54,14 @@ def split_demos(path: str | os.PathLike, train_key: str, valid_key: str) -> tupl
     path = Path(path)
     with _open(path) as f:
         if "data" not in f:
-            raise FrameDataError(path, "has no 'data' group", "a robomimic dataset keeps its demos under data/demo_<i>")
-        names = sorted(f["data"].keys(), key=_demo_order)
-        masks = {k: sorted((n.decode() if isinstance(n, bytes) else str(n) for n in f["mask"][k][()]), key=_demo_order)
+            raise DatasetError(path, "has no 'data' group", "a robomimic dataset keeps its demos under data/demo_<i>")
+        names = sorted(f["data"].keys(), key=demo_sort_key)
+        masks = {k: sorted((n.decode() if isinstance(n, bytes) else str(n) for n in f["mask"][k][()]), key=demo_sort_key)
                  for k in f.get("mask", {})}
     if train_key in masks and valid_key in masks:
         return masks[train_key], masks[valid_key]
     if len(names) < 2:
-        raise FrameDataError(path, f"has {len(names)} demo and no mask/{train_key} + mask/{valid_key}",
+        raise DatasetError(path, f"has {len(names)} demo and no mask/{train_key} + mask/{valid_key}",
                              "held-out frames need demos of their own: add demos or filter keys")
     held_out = names[::10][: max(1, len(names) // 10)]
     return [n for n in names if n not in held_out], held_out
@@ -100,35 +87,35 @@ def load_frames(path: str | os.PathLike, demos: list[str], camera: str, image_si
     path = Path(path)
     key = image_key(camera)
     if not demos:
-        raise FrameDataError(path, "a split names no demos",
+        raise DatasetError(path, "a split names no demos",
                              "give each of the training and held-out filter keys at least one demo")
     chunks, index = [], []
     with _open(path) as f:
         for i, name in enumerate(progress_bar(demos, desc=f"loading {key}", unit="demo", disable=not progress)):
             if name not in f.get("data", {}):
-                raise FrameDataError(path, "is named by a filter key but does not exist", "rebuild the masks", demo=name)
+                raise DatasetError(path, "is named by a filter key but does not exist", "rebuild the masks", demo=name)
             g = f["data"][name]
             if "obs" not in g or key not in g["obs"]:
-                raise FrameDataError(path, f"has no frames for camera '{camera}'",
+                raise DatasetError(path, f"has no frames for camera '{camera}'",
                                      f"render them: python scripts/render_images.py --dataset {path} --out OUT.hdf5 --camera {camera}",
                                      demo=name, key=f"obs/{key}")
             d = g["obs"][key]
             if d.dtype != np.uint8 or d.ndim != 4 or d.shape[3] != 3:
                 # float frames would be read as [0, 1] and 0-255 ones as [0, 255]: refuse both rather than guess
-                raise FrameDataError(path, f"is {d.dtype} {d.shape}, not uint8 (N, H, W, 3)",
+                raise DatasetError(path, f"is {d.dtype} {d.shape}, not uint8 (N, H, W, 3)",
                                      "store upright uint8 RGB frames (0-255), as scripts/render_images.py writes",
                                      demo=name, key=f"obs/{key}")
             if len(d) == 0:
-                raise FrameDataError(path, "has 0 frames", "drop this demo (and its entries in mask/*), or re-render it",
+                raise DatasetError(path, "has 0 frames", "drop this demo (and its entries in mask/*), or re-render it",
                                      demo=name, key=f"obs/{key}")
             if image_size is not None and d.shape[1:3] != (image_size, image_size):
-                raise FrameDataError(path, f"frames are {d.shape[1]}x{d.shape[2]}, the model expects {image_size}x{image_size}",
+                raise DatasetError(path, f"frames are {d.shape[1]}x{d.shape[2]}, the model expects {image_size}x{image_size}",
                                      f"render at --size {image_size}, or use a model trained at {d.shape[1]}",
                                      demo=name, key=f"obs/{key}")
             try:
                 chunks.append(d[()])
             except OSError as e:  # a damaged compressed chunk: h5py's error names neither the demo nor the fix
-                raise FrameDataError(path, f"cannot be read ({str(e).splitlines()[0]})",
+                raise DatasetError(path, f"cannot be read ({str(e).splitlines()[0]})",
                                      "the file is damaged: re-render it, or copy it again", demo=name, key=f"obs/{key}") from None
             index.append(np.full(len(d), i, dtype=np.int64))
     lengths = np.array([len(c) for c in chunks])

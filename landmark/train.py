@@ -9,11 +9,12 @@ import lightning as L
 from lightning.pytorch.callbacks import ModelCheckpoint
 from lightning.pytorch.loggers import CSVLogger, TensorBoardLogger
 
+from iris_common.hdf5 import DatasetError
 from landmark.callbacks import LandmarkPictures
 from landmark.checkpoints import CheckpointError, WeightsOnlyCheckpointIO
 from landmark.config import load_config, save_config
 from landmark.datamodule import LandmarkDataModule
-from landmark.frames import FrameDataError, only_camera
+from landmark.frames import only_camera
 from landmark.module import LandmarkModule
 from landmark.progress import lightning_progress
 
@@ -92,7 +93,7 @@ def pretrain(cfg: dict, dataset: str | os.PathLike, out: str | os.PathLike, prog
     # Resuming reads last.ckpt weights-only (the plugin above), so a tampered file cannot run code.
     trainer.fit(module, datamodule=dm, ckpt_path=last if last.exists() else None, weights_only=True)
     if trainer.global_step < t["max_steps"]:  # no batches: the encoder is as initialised, which is no result
-        raise FrameDataError(dataset, f"training stopped after {trainer.global_step} of {t['max_steps']} steps",
+        raise DatasetError(dataset, f"training stopped after {trainer.global_step} of {t['max_steps']} steps",
                              "give the training split more frames than data.batch_size")
     final = out / "landmarks.ckpt"
     tmp = Path(str(final) + ".tmp")

@@ -44,7 +44,7 @@ def main(argv: list[str] | None = None) -> int:
     from iris_vision.data.robomimic_hdf5 import DatasetError
     from landmark.checkpoints import CheckpointError
     from landmark.config import apply_overrides, load_config
-    from landmark.frames import FrameDataError, only_camera
+    from landmark.frames import only_camera
     from landmark.train import pretrain
 
     overrides = args.overrides + ([f"trainer.max_steps={args.max_steps}"] if args.max_steps is not None else [])
@@ -60,7 +60,7 @@ def main(argv: list[str] | None = None) -> int:
             check_frames_upright(args.dataset, cfg["data"]["camera"] or only_camera(args.dataset))
             final = pretrain(cfg, args.dataset, out, progress=not args.quiet)
     # CheckpointError: an unreadable checkpoints/last.ckpt, or a resume with another dataset or config
-    except (DatasetError, FrameDataError, CheckpointError) as e:
+    except (DatasetError, CheckpointError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
     print(f"wrote {final}; pictures in {out}/landmarks.png and {out}/pictures/")

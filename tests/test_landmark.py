@@ -226,12 +226,13 @@ def test_stillness_penalty_is_zero_for_moving_landmarks_and_positive_for_parked_
 
 
 def test_camera_null_takes_the_one_camera_the_dataset_has(rendered_lift_file, tmp_path):
-    from landmark.frames import FrameDataError, only_camera
+    from iris_common.hdf5 import DatasetError
+    from landmark.frames import only_camera
 
     assert only_camera(rendered_lift_file) == "frontview"
     two = tmp_path / "two_cameras.hdf5"
     with h5py.File(rendered_lift_file, "r") as src, h5py.File(two, "w") as dst:
         src.copy("data", dst)
         dst["data/demo_0/obs/agentview_image"] = src["data/demo_0/obs/frontview_image"][()]
-    with pytest.raises(FrameDataError, match="2 cameras"):
+    with pytest.raises(DatasetError, match="2 cameras"):
         only_camera(two)

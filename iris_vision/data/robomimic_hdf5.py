@@ -13,7 +13,6 @@ from __future__ import annotations
 import json
 import logging
 import os
-import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Iterable
@@ -22,27 +21,9 @@ import h5py
 import numpy as np
 
 from iris_common.files import atomic_output
+from iris_common.hdf5 import DatasetError, demo_sort_key
 
 log = logging.getLogger(__name__)
-
-
-class DatasetError(ValueError):
-    """A problem with an input or output file, on one line: where (file, demo, key), what, and how to fix it."""
-
-    def __init__(self, path: str | os.PathLike, problem: str, fix: str, demo: str | None = None, key: str | None = None):
-        where = str(path) + (f": {demo}" if demo else "") + (f": '{key}'" if key else "")
-        super().__init__(f"{where}: {problem}; fix: {fix}")
-
-    def __reduce__(self):
-        # Raised in a worker process, it travels to the parent as a pickle; rebuilt from its message,
-        # since the default (calling __init__ with the message alone) would fail there.
-        return _dataset_error_from_message, (str(self),)
-
-
-def _dataset_error_from_message(message: str) -> DatasetError:
-    error = DatasetError.__new__(DatasetError)
-    ValueError.__init__(error, message)
-    return error
 
 
 @dataclass
@@ -60,11 +41,6 @@ class Demo:
 
     def __len__(self) -> int:
         return len(self.actions)
-
-
-def demo_sort_key(name: str) -> tuple[int, str]:
-    m = re.fullmatch(r"demo_(\d+)", name)
-    return (int(m.group(1)) if m else 1 << 62, name)
 
 
 def demo_names(f: h5py.File) -> list[str]:
