@@ -66,9 +66,9 @@ def main() -> None:
     p.add_argument("--variants", default=",".join(VARIANTS))
     args = p.parse_args()
 
-    from landmark.config import load_config
+    from iris_common.config import load_yaml
 
-    cfg = load_config(args.config)
+    cfg = load_yaml(args.config)
     shipped = cfg["trainer"]
     print(f"torch {torch.__version__}, {torch.get_num_threads()} threads, batch {cfg['data']['batch_size']}, "
           f"{args.steps} timed steps; shipped: channels_last={shipped['channels_last']} compile={shipped['compile']} "

@@ -12,6 +12,7 @@ from __future__ import annotations
 import contextlib
 import errno
 import fcntl
+import hashlib
 import os
 import re
 import resource
@@ -172,3 +173,8 @@ def atomic_output(path: str | os.PathLike, partial: str | os.PathLike | None = N
         if disk is not None:
             raise disk from None
         raise
+
+
+def file_sha256(path: str | os.PathLike) -> str:
+    """The file's sha256, hex: what a dataset records of the landmark encoder that made its codes."""
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()

@@ -71,8 +71,8 @@ class LandmarkDataModule(L.LightningDataModule):
         # batch at all, and the run would "finish" with the untrained encoder.
         if len(self.train.images) < h.batch_size:
             raise DatasetError(h.dataset, f"the training split ({h.train_key}: {len(self.train.names)} demos) has "
-                                 f"{len(self.train.images)} frames, fewer than one batch of {h.batch_size}",
-                                 f"add demos, or lower data.batch_size to at most {len(self.train.images)}")
+                               f"{len(self.train.images)} frames, fewer than one batch of {h.batch_size}",
+                               f"add demos, or lower data.batch_size to at most {len(self.train.images)}")
 
     def background(self, samples: int = 512) -> torch.Tensor:
         """(3, H, W) float median of training frames: the static scene, for motion weighting."""

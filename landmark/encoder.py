@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import hashlib
 import os
 from pathlib import Path
 
@@ -10,12 +9,9 @@ import numpy as np
 import torch
 from torch import nn
 
+from iris_common.files import file_sha256
 from landmark.checkpoints import CheckpointError, load_checkpoint
 from landmark.model import ModelConfig, PoseEncoder
-
-
-def file_sha256(path: str | os.PathLike) -> str:
-    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
 class LandmarkEncoder(nn.Module):

@@ -32,8 +32,8 @@ def only_camera(path: str | os.PathLike) -> str:
         cameras = sorted(k[: -len("_image")] for k in obs if k.endswith("_image"))
     if len(cameras) != 1:
         raise DatasetError(path, f"has frames of {len(cameras)} cameras ({cameras})",
-                             "render one camera with scripts/render_images.py, or name it with --set data.camera=NAME",
-                             demo=names[0], key="obs")
+                           "render one camera with scripts/render_images.py, or name it with --set data.camera=NAME",
+                           demo=names[0], key="obs")
     return cameras[0]
 
 
@@ -62,7 +62,7 @@ def split_demos(path: str | os.PathLike, train_key: str, valid_key: str) -> tupl
         return masks[train_key], masks[valid_key]
     if len(names) < 2:
         raise DatasetError(path, f"has {len(names)} demo and no mask/{train_key} + mask/{valid_key}",
-                             "held-out frames need demos of their own: add demos or filter keys")
+                           "held-out frames need demos of their own: add demos or filter keys")
     held_out = names[::10][: max(1, len(names) // 10)]
     return [n for n in names if n not in held_out], held_out
 
@@ -88,7 +88,7 @@ def load_frames(path: str | os.PathLike, demos: list[str], camera: str, image_si
     key = image_key(camera)
     if not demos:
         raise DatasetError(path, "a split names no demos",
-                             "give each of the training and held-out filter keys at least one demo")
+                           "give each of the training and held-out filter keys at least one demo")
     chunks, index = [], []
     with _open(path) as f:
         for i, name in enumerate(progress_bar(demos, desc=f"loading {key}", unit="demo", disable=not progress)):
@@ -97,26 +97,26 @@ def load_frames(path: str | os.PathLike, demos: list[str], camera: str, image_si
             g = f["data"][name]
             if "obs" not in g or key not in g["obs"]:
                 raise DatasetError(path, f"has no frames for camera '{camera}'",
-                                     f"render them: python scripts/render_images.py --dataset {path} --out OUT.hdf5 --camera {camera}",
-                                     demo=name, key=f"obs/{key}")
+                                   f"render them: python scripts/render_images.py --dataset {path} --out OUT.hdf5 --camera {camera}",
+                                   demo=name, key=f"obs/{key}")
             d = g["obs"][key]
             if d.dtype != np.uint8 or d.ndim != 4 or d.shape[3] != 3:
                 # float frames would be read as [0, 1] and 0-255 ones as [0, 255]: refuse both rather than guess
                 raise DatasetError(path, f"is {d.dtype} {d.shape}, not uint8 (N, H, W, 3)",
-                                     "store upright uint8 RGB frames (0-255), as scripts/render_images.py writes",
-                                     demo=name, key=f"obs/{key}")
+                                   "store upright uint8 RGB frames (0-255), as scripts/render_images.py writes",
+                                   demo=name, key=f"obs/{key}")
             if len(d) == 0:
                 raise DatasetError(path, "has 0 frames", "drop this demo (and its entries in mask/*), or re-render it",
-                                     demo=name, key=f"obs/{key}")
+                                   demo=name, key=f"obs/{key}")
             if image_size is not None and d.shape[1:3] != (image_size, image_size):
                 raise DatasetError(path, f"frames are {d.shape[1]}x{d.shape[2]}, the model expects {image_size}x{image_size}",
-                                     f"render at --size {image_size}, or use a model trained at {d.shape[1]}",
-                                     demo=name, key=f"obs/{key}")
+                                   f"render at --size {image_size}, or use a model trained at {d.shape[1]}",
+                                   demo=name, key=f"obs/{key}")
             try:
                 chunks.append(d[()])
             except OSError as e:  # a damaged compressed chunk: h5py's error names neither the demo nor the fix
                 raise DatasetError(path, f"cannot be read ({str(e).splitlines()[0]})",
-                                     "the file is damaged: re-render it, or copy it again", demo=name, key=f"obs/{key}") from None
+                                   "the file is damaged: re-render it, or copy it again", demo=name, key=f"obs/{key}") from None
             index.append(np.full(len(d), i, dtype=np.int64))
     lengths = np.array([len(c) for c in chunks])
     return Frames(np.concatenate(chunks), np.concatenate(index), np.concatenate([[0], np.cumsum(lengths)[:-1]]), list(demos))

@@ -8,6 +8,8 @@ import cv2
 import numpy as np
 from matplotlib import colormaps
 
+from iris_common.files import atomic_output
+
 
 def landmark_colours(k: int) -> np.ndarray:
     """(k, 3) uint8 RGB, a fixed colour per landmark index (tab20)."""
@@ -44,6 +46,5 @@ def grid(rows: list[np.ndarray], pad: int = 2) -> np.ndarray:
 def save_png(path: str | os.PathLike, image: np.ndarray) -> None:
     """Write via a temporary name so a reader never sees half a file."""
     path = os.fspath(path)
-    tmp = path + ".tmp.png"
-    cv2.imwrite(tmp, cv2.cvtColor(image, cv2.COLOR_RGB2BGR))
-    os.replace(tmp, path)
+    with atomic_output(path, partial=path + ".tmp.png") as tmp:  # cv2 picks the format from the suffix
+        cv2.imwrite(str(tmp), cv2.cvtColor(image, cv2.COLOR_RGB2BGR))

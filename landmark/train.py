@@ -9,10 +9,11 @@ import lightning as L
 from lightning.pytorch.callbacks import ModelCheckpoint
 from lightning.pytorch.loggers import CSVLogger, TensorBoardLogger
 
+from iris_common.config import load_yaml, save_yaml
+from iris_common.files import atomic_output
 from iris_common.hdf5 import DatasetError
 from landmark.callbacks import LandmarkPictures
 from landmark.checkpoints import CheckpointError, WeightsOnlyCheckpointIO
-from landmark.config import load_config, save_config
 from landmark.datamodule import LandmarkDataModule
 from landmark.frames import only_camera
 from landmark.module import LandmarkModule
@@ -75,8 +76,8 @@ def pretrain(cfg: dict, dataset: str | os.PathLike, out: str | os.PathLike, prog
     last = out / "checkpoints" / "last.ckpt"
     record = run_record(cfg, dataset)
     if last.exists() and (out / "config.yaml").exists():
-        check_resume_matches(load_config(out / "config.yaml"), record, last, out / "config.yaml")
-    save_config(record, out / "config.yaml")
+        check_resume_matches(load_yaml(out / "config.yaml"), record, last, out / "config.yaml")
+    save_yaml(record, out / "config.yaml")
     t = cfg["trainer"]
     L.seed_everything(t["seed"], workers=True, verbose=False)
     module, dm = build(cfg, dataset, progress)
@@ -94,14 +95,12 @@ def pretrain(cfg: dict, dataset: str | os.PathLike, out: str | os.PathLike, prog
     trainer.fit(module, datamodule=dm, ckpt_path=last if last.exists() else None, weights_only=True)
     if trainer.global_step < t["max_steps"]:  # no batches: the encoder is as initialised, which is no result
         raise DatasetError(dataset, f"training stopped after {trainer.global_step} of {t['max_steps']} steps",
-                             "give the training split more frames than data.batch_size")
+                           "give the training split more frames than data.batch_size")
     final = out / "landmarks.ckpt"
-    tmp = Path(str(final) + ".tmp")
     try:
-        trainer.save_checkpoint(tmp)
-        os.replace(tmp, final)
-    except (OSError, RuntimeError) as e:  # a full or read-only disk: no half-written file left behind
-        tmp.unlink(missing_ok=True)
+        with atomic_output(final) as tmp:  # no half-written file left behind; a full or read-only disk is one line
+            trainer.save_checkpoint(tmp)
+    except (OSError, RuntimeError) as e:  # what the disk checks of atomic_output do not name
         raise CheckpointError(final, f"could not be written ({type(e).__name__}: {str(e).splitlines()[0][:120]})",
                               "free disk space or raise the file-size limit (ulimit -f), then rerun to resume") from None
     return final

@@ -39,17 +39,17 @@ def main(argv: list[str] | None = None) -> int:
 
     # iris_vision for what landmark/ must not know (robots, renders): the output's lock, and the
     # frames' orientation against a render of the dataset's own first state.
+    from iris_common.config import apply_overrides, load_yaml
     from iris_common.files import check_new_output, output_lock
     from iris_vision.data.checks import check_frames_upright
     from iris_vision.data.robomimic_hdf5 import DatasetError
     from landmark.checkpoints import CheckpointError
-    from landmark.config import apply_overrides, load_config
     from landmark.frames import only_camera
     from landmark.train import pretrain
 
     overrides = args.overrides + ([f"trainer.max_steps={args.max_steps}"] if args.max_steps is not None else [])
     try:
-        cfg = apply_overrides(load_config(args.config), overrides)
+        cfg = apply_overrides(load_yaml(args.config), overrides)
     except (OSError, ValueError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2

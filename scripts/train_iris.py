@@ -61,7 +61,8 @@ def main(argv: list[str] | None = None) -> int:
 
     import yaml
 
-    from iris_vision.algos.config import apply_override, load_config
+    from iris_common.config import apply_overrides
+    from iris_vision.algos.config import load_config
     from iris_vision.data.robomimic_hdf5 import DatasetError
     from iris_vision.eval.evaluate import rollout_evaluator
     from iris_vision.training.run import train
@@ -72,9 +73,7 @@ def main(argv: list[str] | None = None) -> int:
         shorthand.append("data.filter_key=" + ("null" if args.filter_key == "none" else args.filter_key))
     try:
         if args.resume:
-            cfg = yaml.safe_load((Path(args.out) / "config.yaml").read_text())
-            for o in args.overrides + shorthand:
-                apply_override(cfg, o)
+            cfg = apply_overrides(yaml.safe_load((Path(args.out) / "config.yaml").read_text()), args.overrides + shorthand)
         else:
             cfg = load_config(args.algo, args.config, args.overrides + shorthand)
         # train.eval_every > 0: the periodic checkpoints are scored by closed-loop rollouts (cfg's `rollout:`)

@@ -25,7 +25,8 @@ TINY = {  # small networks: every algorithm trains in a second or two
 
 
 def tiny_config(algo: str, **train) -> dict:
-    from iris_vision.algos.config import load_config, merge
+    from iris_common.config import merge
+    from iris_vision.algos.config import load_config
 
     cfg = load_config(algo)
     cfg["algo"] = merge(cfg["algo"], TINY[algo])

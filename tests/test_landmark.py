@@ -9,7 +9,7 @@ import torch
 
 from conftest import ROOT, assert_same, contents, sha256
 from landmark import LandmarkEncoder
-from landmark.config import apply_overrides, load_config
+from iris_common.config import apply_overrides, load_yaml
 from landmark.losses import equivariance
 from landmark.spatial import gaussian_maps, pixel_centres, spatial_softmax
 from landmark.warps import random_tps, warp_images, warp_points
@@ -71,7 +71,7 @@ def test_tps_defaults_follow_dundar():
 
 
 def test_config_overrides_and_unknown_keys():
-    cfg = load_config(ROOT / "configs/landmark/lift.yaml")
+    cfg = load_yaml(ROOT / "configs/landmark/lift.yaml")
     out = apply_overrides(cfg, ["data.batch_size=8", "loss.ssim=0"])
     assert out["data"]["batch_size"] == 8 and out["loss"]["ssim"] == 0 and cfg["data"]["batch_size"] == 32
     with pytest.raises(ValueError, match="unknown key 'data.bach_size'"):
@@ -83,7 +83,7 @@ def test_training_steps_lower_the_loss_on_real_frames(rendered_lift_file):
     from landmark.train import build
 
     torch.manual_seed(0)
-    cfg = apply_overrides(load_config(ROOT / "configs/landmark/lift.yaml"), TINY)
+    cfg = apply_overrides(load_yaml(ROOT / "configs/landmark/lift.yaml"), TINY)
     module, dm = build(cfg, rendered_lift_file, progress=False)
     assert isinstance(dm, LandmarkDataModule)
     dm.setup()
@@ -112,7 +112,7 @@ def trained(rendered_lift_file, tmp_path_factory):
 def test_pretrain_writes_checkpoints_config_logs_and_pictures(trained):
     assert (trained / "landmarks.ckpt").exists() and (trained / "checkpoints" / "last.ckpt").exists()
     assert sorted(p.name for p in (trained / "checkpoints").glob("step_*.ckpt")) == ["step_000004.ckpt", "step_000008.ckpt"]
-    assert load_config(trained / "config.yaml")["data"]["batch_size"] == 4
+    assert load_yaml(trained / "config.yaml")["data"]["batch_size"] == 4
     assert "train/loss" in (trained / "logs" / "version_0" / "metrics.csv").read_text()
     assert sorted(p.name for p in (trained / "pictures").glob("*.png")) == ["step_000004.png", "step_000008.png"]
     import cv2

@@ -20,12 +20,12 @@ import yaml
 from conftest import ROOT, sha256
 from iris_helpers import tiny_config, write_lines
 
+from iris_common.config import apply_overrides, load_yaml
 from iris_vision.algos import load_policy
 from iris_vision.datasets.encode_landmarks import encode_dataset
 from iris_vision.training.callbacks import AtomicCheckpointIO
 from iris_vision.training.run import train
 from landmark.checkpoints import CheckpointError
-from landmark.config import apply_overrides, load_config
 from landmark.encoder import LandmarkEncoder
 from landmark.train import pretrain
 
@@ -152,7 +152,7 @@ def frames(tmp_path_factory):
 def encoders(frames, tmp_path_factory):
     """(A, B): landmarks.ckpt of two pretraining runs (seeds 0 and 1), and A's run directory."""
     d = tmp_path_factory.mktemp("landmarks")
-    cfg = apply_overrides(load_config(ROOT / "configs/landmark/lift.yaml"), LANDMARK_TINY)
+    cfg = apply_overrides(load_yaml(ROOT / "configs/landmark/lift.yaml"), LANDMARK_TINY)
     # A Path for the dataset: the checkpoint's hyper-parameters still load weights-only (saved as str).
     a = pretrain(cfg, Path(frames), d / "a", progress=False)
     b = pretrain(apply_overrides(cfg, ["trainer.seed=1"]), frames, d / "b", progress=False)

@@ -20,9 +20,9 @@ import lightning as L
 import numpy as np
 import torch
 
+from iris_common.files import file_sha256
 from iris_vision.data.sequence import LANDMARK_KEY, ObsSpec
 from landmark.checkpoints import CheckpointError, load_checkpoint
-from landmark.encoder import file_sha256
 
 ALGOS: dict[str, type["PolicyModule"]] = {}
 EMBED_ENCODER_MAX_BYTES = 20 * 1024 * 1024

@@ -1,39 +1,13 @@
-"""YAML configs: files merged in order, then `key.sub=value` overrides (values parsed as YAML)."""
+"""Training configs: configs/iris/base.yaml, the algorithm's file, task files, then `key.sub=value` overrides."""
 
 from __future__ import annotations
 
-import copy
 import os
 from pathlib import Path
 
-import yaml
-
-from landmark.config import load_config as load_yaml  # the one YAML-mapping reader of the project
+from iris_common.config import apply_overrides, load_yaml, merge
 
 CONFIG_DIR = Path(__file__).resolve().parents[2] / "configs" / "iris"
-
-
-def merge(base: dict, extra: dict) -> dict:
-    out = copy.deepcopy(base)
-    for k, v in extra.items():
-        out[k] = merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else copy.deepcopy(v)
-    return out
-
-
-def apply_override(cfg: dict, assignment: str) -> None:
-    """`train.batch_size=50` sets cfg['train']['batch_size'] = 50; the key must exist (typos fail loudly)."""
-    if "=" not in assignment:
-        raise ValueError(f"override {assignment!r} is not key.path=value")
-    path, text = assignment.split("=", 1)
-    keys = path.strip().split(".")
-    node = cfg
-    for i, k in enumerate(keys[:-1]):
-        if not isinstance(node.get(k), dict):
-            raise KeyError(f"override {assignment!r}: no section {'.'.join(keys[:i + 1])!r} in the config")
-        node = node[k]
-    if keys[-1] not in node:
-        raise KeyError(f"override {assignment!r}: no key {path!r} in the config (known here: {sorted(node)})")
-    node[keys[-1]] = yaml.safe_load(text)
 
 
 def load_config(algo: str, files: list[str | os.PathLike] = (), overrides: list[str] = ()) -> dict:
@@ -52,6 +26,4 @@ def load_config(algo: str, files: list[str | os.PathLike] = (), overrides: list[
         cfg = merge(cfg, extra)
         cfg["algo"] = merge(cfg["algo"], per_algo.get(algo, {}))
     cfg["algo"]["name"] = algo
-    for o in overrides:
-        apply_override(cfg, o)
-    return cfg
+    return apply_overrides(cfg, overrides)

@@ -24,6 +24,7 @@ import numpy as np
 import torch
 from torch.utils.data import DataLoader, IterableDataset
 
+from iris_common.files import file_sha256
 from iris_vision import envs
 from iris_vision.data.robomimic_hdf5 import (
     DatasetError,
@@ -34,7 +35,6 @@ from iris_vision.data.robomimic_hdf5 import (
     read_env_args,
     read_masks,
 )
-from landmark.encoder import file_sha256
 
 # robomimic's robosuite wrapper stores robosuite's "object-state" as "object" (the same values), so
 # files made by its dataset_states_to_obs.py have that name: robomimic's name -> robosuite's.

@@ -6,6 +6,8 @@ import os
 from dataclasses import dataclass
 from pathlib import Path
 
+from iris_common.config import apply_overrides, load_yaml
+
 HORIZONS_FILE = Path(__file__).resolve().parents[2] / "configs" / "eval.yaml"
 
 
@@ -34,8 +36,6 @@ class EvalConfig:
 
 def task_horizon(env_args: dict) -> int:
     """The fixed horizon for a task, from configs/eval.yaml (`horizons:` by env_name)."""
-    from iris_vision.algos.config import load_yaml
-
     horizons = load_yaml(HORIZONS_FILE)["horizons"]
     name = env_args["env_name"]
     if name not in horizons:
@@ -47,12 +47,9 @@ def task_horizon(env_args: dict) -> int:
 
 def load_eval_config(path: str | os.PathLike = HORIZONS_FILE, overrides: list[str] = (), **fields) -> EvalConfig:
     """configs/eval.yaml (or `path`), then `key=value` overrides, then explicit fields (None = keep)."""
-    from iris_vision.algos.config import apply_override, load_yaml
-
     data = load_yaml(path)
     data.pop("horizons", None)
-    for o in overrides:
-        apply_override(data, o)
+    data = apply_overrides(data, overrides)
     known = set(EvalConfig.__dataclass_fields__)
     unknown = sorted(set(data) - known)
     if unknown:

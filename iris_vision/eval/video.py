@@ -10,6 +10,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from iris_common.files import atomic_output
+
 FPS = 20  # robosuite's control frequency: the video plays in real time
 DISPLAY = 256  # frames are upscaled (nearest) to this side so that landmarks stay legible
 
@@ -56,17 +58,11 @@ def write_mp4(path: str | os.PathLike, frames: np.ndarray, fps: int = FPS) -> No
     import imageio.v2 as imageio
 
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.stem + ".partial.mp4")  # ffmpeg picks the container from the suffix
-    try:
-        with imageio.get_writer(tmp, fps=fps, codec="libx264", quality=7, macro_block_size=1,
-                                ffmpeg_log_level="error") as writer:
-            for frame in frames:
-                writer.append_data(frame)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
-    os.replace(tmp, path)
+    # ffmpeg picks the container from the suffix
+    with (atomic_output(path, partial=path.with_name(path.stem + ".partial.mp4")) as tmp,
+          imageio.get_writer(tmp, fps=fps, codec="libx264", quality=7, macro_block_size=1, ffmpeg_log_level="error") as writer):
+        for frame in frames:
+            writer.append_data(frame)
 
 
 def thumbnails(frames: np.ndarray, count: int = 8) -> np.ndarray:

@@ -31,12 +31,12 @@ from pathlib import Path
 
 import yaml
 
+from iris_common.config import apply_overrides, load_yaml, merge, save_yaml
 from iris_vision.eval.config import EvalConfig, EvaluationError, load_eval_config, seed_range
 from iris_vision.eval.evaluate import Evaluation, checkpoint_evaluator, evaluate, write_outputs
 from iris_vision.eval.metrics import one_line
 from iris_vision.experiment.report import subset_dir
 from landmark.checkpoints import load_checkpoint
-from landmark.config import save_config
 
 REQUIRED = ("name", "dataset", "algos", "seeds", "subsets")
 # obs: low_dim, image or image_proprio (iris_vision.data.sequence.OBS_MODES), for training and evaluation alike
@@ -51,14 +51,11 @@ DEFAULTS = {"obs": "low_dim", "landmark_ckpt": None, "train_config": [], "train_
 
 def load_experiment(path: str | os.PathLike, overrides: list[str] = ()) -> dict:
     """The YAML, defaults filled in, then `key=value` overrides (e.g. seeds=[0] or final_eval.episodes=20)."""
-    from iris_vision.algos.config import apply_override, load_yaml, merge
-
     cfg = merge(DEFAULTS, load_yaml(path))
     missing = [k for k in REQUIRED if k not in cfg]
     if missing:
         raise KeyError(f"{path}: experiment config lacks {missing}")
-    for o in overrides:
-        apply_override(cfg, o)
+    cfg = apply_overrides(cfg, overrides)
     # DEFAULTS hold the seed so that `train_eval.seed=...` can be overridden; this keeps it when an
     # override replaces the whole section (`train_eval={episodes: 5}`), which would fall back to the test's 1000
     if isinstance(cfg["train_eval"], dict):
@@ -184,7 +181,7 @@ def run_experiment(cfg: dict, out: str | os.PathLike, progress: bool = True) -> 
             raise ValueError(f"{out} holds an experiment with other settings ({changed}); choose another --out, "
                              "or rerun with the same config to resume it")
     else:
-        save_config(cfg, saved)
+        save_yaml(cfg, saved)
     failed = []
     for subset in cfg["subsets"]:
         for algo in cfg["algos"]:

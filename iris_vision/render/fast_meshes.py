@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
+from iris_common.files import atomic_output
 from iris_vision.gl_backend import ensure_backend
 
 ensure_backend()  # MUJOCO_GL must be set before mujoco is imported
@@ -224,9 +225,9 @@ def simplify_mesh(src: Path, dst: Path, quality: MeshQuality) -> int:
         lines += [f"vn {x:.6f} {y:.6f} {z:.6f}" for x, y, z in out_n]
         lines += [f"f {a + 1}//{3 * i + 1} {b + 1}//{3 * i + 2} {c + 1}//{3 * i + 3}" for i, (a, b, c) in enumerate(new_f)]
 
-    tmp = dst.with_name(dst.name + f".{os.getpid()}.tmp")
-    tmp.write_text("\n".join(lines) + "\n")
-    os.replace(tmp, dst)
+    # The pid in the temporary name: render workers may simplify the same mesh into the shared cache at once.
+    with atomic_output(dst, partial=dst.with_name(dst.name + f".{os.getpid()}.tmp")) as tmp:
+        tmp.write_text("\n".join(lines) + "\n")
     return len(new_f)
 
 

@@ -21,7 +21,8 @@ from lightning.pytorch.callbacks import ModelCheckpoint
 from lightning.pytorch.loggers import CSVLogger
 from lightning.pytorch.utilities.exceptions import SIGTERMException
 
-from iris_common.files import check_new_output, output_lock
+from iris_common.config import save_yaml
+from iris_common.files import check_new_output, file_sha256, output_lock
 from iris_vision import interrupts
 from iris_vision.algos import PolicyModule, algo_class
 from iris_vision.algos.base import check_encoder_blob
@@ -30,8 +31,6 @@ from iris_vision.data.robomimic_hdf5 import DatasetError, open_dataset
 from iris_vision.data.sequence import IMAGE_MODES, DataConfig, ObsSpec, SequenceDataModule
 from iris_vision.training.callbacks import AtomicCheckpointIO, EvalCallback, Evaluate, SaveOnInterrupt
 from landmark.checkpoints import CheckpointError, load_checkpoint
-from landmark.config import save_config
-from landmark.encoder import file_sha256
 from landmark.progress import lightning_progress
 
 RESUME_FIX = ("resume from an earlier checkpoint (copy checkpoints/step_<k>.ckpt over checkpoints/last.ckpt), "
@@ -142,7 +141,7 @@ def _train(cfg: dict, dataset: str | os.PathLike, out: Path, obs_mode: str, land
         elif dm.spec.landmark_sha256 is None:
             raise DatasetError(dataset, f"names landmark checkpoint {ckpt}, which does not exist",
                                "pass --landmark-ckpt with the encoder the landmarks were made with", key="data.attrs/landmark_ckpt")
-    save_config(cfg, out / "config.yaml")
+    save_yaml(cfg, out / "config.yaml")
 
     callbacks: list[L.Callback] = [
         SaveOnInterrupt(last),  # first: a signal stops training before a long training-time evaluation starts
