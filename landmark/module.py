@@ -9,18 +9,10 @@ from landmark import losses
 from landmark.model import LandmarkAutoencoder, ModelConfig
 from landmark.warps import colour_jitter, random_tps, warp_images, warp_points
 
-LOSS_DEFAULTS = {
-    "background_floor": 0.1,  # weight of static pixels relative to a pixel that changed fully
-    "scales": 3,  # L1 at 128, 64, 32 px
-    "ssim": 0.0,
-    "equivariance": 1.0,
-    "separation": 0.0,
-    "separation_std": 0.05,
-    "stillness": 0.0,
-    "stillness_std": 0.05,  # normalised units (2 = image width): about 3 px of 128
-}
-AUGMENT_DEFAULTS = {"jitter": [0.4, 0.4, 0.4, 0.3], "tps_rotation": 0.39, "tps_scale": [1.05, 1.15],
-                    "tps_translation": 0.156, "tps_jitter": 0.031, "tps_lattice": 32}
+# The settings the losses and augmentations read. Their values come from the config alone
+# (configs/landmark/<task>.yaml): no second set of defaults here to disagree with it.
+LOSS_KEYS = ("background_floor", "scales", "ssim", "equivariance", "separation", "separation_std", "stillness", "stillness_std")
+AUGMENT_KEYS = ("jitter", "tps_rotation", "tps_scale", "tps_translation", "tps_jitter", "tps_lattice")
 
 
 def to_float(frames: torch.Tensor, channels_last: bool) -> torch.Tensor:
@@ -34,8 +26,11 @@ class LandmarkModule(L.LightningModule):
         super().__init__()
         self.save_hyperparameters()
         self.model = LandmarkAutoencoder(ModelConfig(**model))
-        self.loss_cfg = {**LOSS_DEFAULTS, **loss}
-        self.aug = {**AUGMENT_DEFAULTS, **augment}
+        for section, given, keys in (("loss", loss, LOSS_KEYS), ("augment", augment, AUGMENT_KEYS)):
+            missing = [k for k in keys if k not in given]
+            if missing:
+                raise ValueError(f"landmark config section '{section}' lacks {missing}; fix: copy them from configs/landmark/lift.yaml")
+        self.loss_cfg, self.aug = dict(loss), dict(augment)
         self.jitter = colour_jitter(*self.aug["jitter"])
         self.register_buffer("background", torch.zeros(3, self.model.cfg.image_size, self.model.cfg.image_size))
         if channels_last:

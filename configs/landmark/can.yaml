@@ -14,8 +14,8 @@ model:
   width: 64
   gaussian_std: 0.05
 loss:
-  background_floor: 0.1
-  scales: 3
+  background_floor: 0.1   # weight of static pixels relative to a pixel that changed fully
+  scales: 3               # L1 at full, half and quarter resolution
   ssim: 0.0              # (1 - SSIM) weight; 0: off (costs ~15 % of a step)
   equivariance: 1.0
   separation: 0.0

@@ -10,16 +10,24 @@ from iris_common.config import apply_overrides, load_yaml, merge
 CONFIG_DIR = Path(__file__).resolve().parents[2] / "configs" / "iris"
 
 
+def algo_config(algo: str) -> dict:
+    """configs/iris/<algo>.yaml; one that says `derive: <other>` is the other algorithm's config with its own
+    sections merged over it, so that an ablation takes IRIS's settings instead of a copy that drifts."""
+    algo_file = CONFIG_DIR / f"{algo}.yaml"
+    if not algo_file.exists():
+        known = sorted(p.stem for p in CONFIG_DIR.glob("*.yaml") if p.stem != "base")
+        raise ValueError(f"no config {algo_file} for algorithm {algo!r} (configs exist for: {known})")
+    own = load_yaml(algo_file)
+    parent = own.pop("derive", None)
+    return merge(algo_config(parent), own) if parent else own
+
+
 def load_config(algo: str, files: list[str | os.PathLike] = (), overrides: list[str] = ()) -> dict:
     """base.yaml, then configs/iris/<algo>.yaml, then `files` in order, then `overrides`.
 
     A file may hold an `algos:` mapping (algorithm name -> its `algo` overrides), so that one task
     file, e.g. graph_reach.yaml, tunes every algorithm."""
-    algo_file = CONFIG_DIR / f"{algo}.yaml"
-    if not algo_file.exists():
-        known = sorted(p.stem for p in CONFIG_DIR.glob("*.yaml") if p.stem != "base")
-        raise ValueError(f"no config {algo_file} for algorithm {algo!r} (configs exist for: {known})")
-    cfg = merge(load_yaml(CONFIG_DIR / "base.yaml"), load_yaml(algo_file))
+    cfg = merge(load_yaml(CONFIG_DIR / "base.yaml"), algo_config(algo))
     for f in files:
         extra = load_yaml(f)
         per_algo = extra.pop("algos", {}) or {}
