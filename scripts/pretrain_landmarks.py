@@ -22,7 +22,7 @@ ROOT = Path(__file__).resolve().parents[1]
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--dataset", required=True, help="robomimic-layout HDF5 with obs/<camera>_image")
-    p.add_argument("--config", default=str(ROOT / "configs/landmark/lift.yaml"), help="configs/landmark/<task>.yaml")
+    p.add_argument("--config", default="configs/landmark/lift.yaml", help="configs/landmark/<task>.yaml")
     p.add_argument("--max-steps", type=int, default=None, help="shortcut for --set trainer.max_steps=N")
     p.add_argument("--out", default=None, help="default: runs/landmarks/<dataset name>")
     p.add_argument("--set", dest="overrides", action="extend", nargs="+", default=[], metavar="KEY=VALUE",
@@ -41,6 +41,7 @@ def main(argv: list[str] | None = None) -> int:
     # frames' orientation against a render of the dataset's own first state.
     from iris_common.config import apply_overrides, load_yaml
     from iris_common.files import check_new_output, output_lock
+    from iris_vision.config_files import find_config
     from iris_vision.data.checks import check_frames_upright
     from iris_vision.data.robomimic_hdf5 import DatasetError
     from landmark.checkpoints import CheckpointError
@@ -49,7 +50,7 @@ def main(argv: list[str] | None = None) -> int:
 
     overrides = args.overrides + ([f"trainer.max_steps={args.max_steps}"] if args.max_steps is not None else [])
     try:
-        cfg = apply_overrides(load_yaml(args.config), overrides)
+        cfg = apply_overrides(load_yaml(find_config(args.config)), overrides)
     except (OSError, ValueError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2

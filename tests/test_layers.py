@@ -11,7 +11,8 @@ PACKAGES = ("iris_common", "landmark", "iris_vision")
 LAYERS = [
     ["iris_common"],
     ["landmark"],
-    ["iris_vision.gl_backend", "iris_vision.interrupts", "iris_vision.cli", "iris_vision.worker_process"],
+    ["iris_vision.gl_backend", "iris_vision.interrupts", "iris_vision.cli", "iris_vision.worker_process",
+     "iris_vision.config_files"],
     ["iris_vision.workers"],
     ["iris_vision.render"],
     ["iris_vision.envs"],

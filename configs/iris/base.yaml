@@ -17,4 +17,4 @@ rollout:                  # the built-in evaluator used when train.eval_every > 
   episodes: 20
   horizon: 400
   num_envs: 10            # episodes stepped together (policy calls batched across them)
-  seed: 5000              # episode i uses seed + i; selection seeds, disjoint from the test's 1000+ (configs/eval.yaml)
+  seed: 5000              # episode i uses seed + i; selection seeds, disjoint from the test's 1000+ (configs/eval.yaml); experiments' train_eval default too

@@ -3,19 +3,17 @@
 from __future__ import annotations
 
 import os
-from pathlib import Path
 
 from iris_common.config import apply_overrides, load_yaml, merge
-
-CONFIG_DIR = Path(__file__).resolve().parents[2] / "configs" / "iris"
+from iris_vision.config_files import find_config, shipped
 
 
 def algo_config(algo: str) -> dict:
     """configs/iris/<algo>.yaml; one that says `derive: <other>` is the other algorithm's config with its own
     sections merged over it, so that an ablation takes IRIS's settings instead of a copy that drifts."""
-    algo_file = CONFIG_DIR / f"{algo}.yaml"
+    algo_file = shipped(f"iris/{algo}.yaml")
     if not algo_file.exists():
-        known = sorted(p.stem for p in CONFIG_DIR.glob("*.yaml") if p.stem != "base")
+        known = sorted(p.stem for p in algo_file.parent.glob("*.yaml") if p.stem != "base")
         raise ValueError(f"no config {algo_file} for algorithm {algo!r} (configs exist for: {known})")
     own = load_yaml(algo_file)
     parent = own.pop("derive", None)
@@ -27,9 +25,9 @@ def load_config(algo: str, files: list[str | os.PathLike] = (), overrides: list[
 
     A file may hold an `algos:` mapping (algorithm name -> its `algo` overrides), so that one task
     file, e.g. graph_reach.yaml, tunes every algorithm."""
-    cfg = merge(load_yaml(CONFIG_DIR / "base.yaml"), algo_config(algo))
+    cfg = merge(load_yaml(shipped("iris/base.yaml")), algo_config(algo))
     for f in files:
-        extra = load_yaml(f)
+        extra = load_yaml(find_config(f))
         per_algo = extra.pop("algos", {}) or {}
         cfg = merge(cfg, extra)
         cfg["algo"] = merge(cfg["algo"], per_algo.get(algo, {}))

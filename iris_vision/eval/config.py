@@ -4,32 +4,37 @@ from __future__ import annotations
 
 import os
 from dataclasses import dataclass
-from pathlib import Path
 
 from iris_common.config import apply_overrides, load_yaml
+from iris_vision.config_files import find_config, shipped
 
-HORIZONS_FILE = Path(__file__).resolve().parents[2] / "configs" / "eval.yaml"
+HORIZONS_FILE = shipped("eval.yaml")
 
 
 class EvaluationError(RuntimeError):
     """The evaluation cannot run at all (bad checkpoint, missing encoder, env that cannot be built)."""
 
 
+# The protocol's defaults have one home, configs/eval.yaml (whose comments say what each means);
+# the fields below without one there are how a run is made, not what it measures.
+_PROTOCOL = load_yaml(HORIZONS_FILE)
+
+
 @dataclass
 class EvalConfig:
-    episodes: int = 100
-    seed: int = 1000  # episode i uses seed + i
+    episodes: int = _PROTOCOL["episodes"]
+    seed: int = _PROTOCOL["seed"]  # episode i uses seed + i
     horizon: int | None = None  # None: the task's horizon from configs/eval.yaml
-    workers: int = 1  # processes; 0 runs in this process (no crash isolation)
-    num_envs: int = 10  # episodes stepped in lockstep per group
-    video: int = 0  # record the first `video` episodes (MP4 + contact sheet row)
+    workers: int = _PROTOCOL["workers"]  # processes; 0 runs in this process (no crash isolation)
+    num_envs: int = _PROTOCOL["num_envs"]  # episodes stepped in lockstep per group
+    video: int = _PROTOCOL["video"]  # record the first `video` episodes (MP4 + contact sheet row)
     out: str | None = None  # where videos go (the caller writes metrics.json)
-    fast_render: bool | None = None  # None: as the training frames were rendered (the checkpoint's render_spec)
-    max_error_mm: float | None = None
-    precision: str = "32"  # "bf16": the policy acts under bf16 autocast (its MLP/LSTM matmuls; benchmarks/bench_eval.py)
+    fast_render: bool | None = _PROTOCOL["fast_render"]  # None: as the training frames were rendered (the checkpoint's render_spec)
+    max_error_mm: float | None = _PROTOCOL["max_error_mm"]
+    precision: str = _PROTOCOL["precision"]  # "bf16": the policy acts under bf16 autocast
     obs: str | None = None  # the observation mode the policy must have been trained with; None: whatever its checkpoint says
     backend: str = "auto"  # OpenGL backend: auto, egl, osmesa
-    hang_timeout_s: float | None = 600.0  # a worker silent this long (no step progress) is killed; its group ends in errors
+    hang_timeout_s: float | None = _PROTOCOL["hang_timeout_s"]  # a worker silent this long is killed; its group ends in errors
     progress: bool = True
 
 
@@ -47,7 +52,7 @@ def task_horizon(env_args: dict) -> int:
 
 def load_eval_config(path: str | os.PathLike = HORIZONS_FILE, overrides: list[str] = (), **fields) -> EvalConfig:
     """configs/eval.yaml (or `path`), then `key=value` overrides, then explicit fields (None = keep)."""
-    data = load_yaml(path)
+    data = load_yaml(find_config(path))
     data.pop("horizons", None)
     data = apply_overrides(data, overrides)
     known = set(EvalConfig.__dataclass_fields__)

@@ -32,6 +32,7 @@ from pathlib import Path
 import yaml
 
 from iris_common.config import apply_overrides, load_yaml, merge, save_yaml
+from iris_vision.config_files import find_config, shipped
 from iris_vision.eval.config import EvalConfig, EvaluationError, load_eval_config, seed_range
 from iris_vision.eval.evaluate import Evaluation, checkpoint_evaluator, evaluate, write_outputs
 from iris_vision.eval.metrics import one_line
@@ -40,9 +41,10 @@ from landmark.checkpoints import load_checkpoint
 
 REQUIRED = ("name", "dataset", "algos", "seeds", "subsets")
 # obs: low_dim, image or image_proprio (iris_vision.data.sequence.OBS_MODES), for training and evaluation alike
-# The one place the selection seeds' default is set: far from configs/eval.yaml's test seeds (1000 + i),
-# so no test of up to 4000 episodes reaches them.
-TRAIN_EVAL_SEED = 5000
+# The selection seeds' default, from its one home (configs/iris/base.yaml's rollout.seed, which
+# train.eval_every's evaluations use too): far from configs/eval.yaml's test seeds (1000 + i), so no
+# test of up to 4000 episodes reaches them.
+TRAIN_EVAL_SEED = int(load_yaml(shipped("iris/base.yaml"))["rollout"]["seed"])
 SELECT_RULES = ("final", "best")
 ERRORS_DIR = "final_errors"  # RUN/<subset>/<algo>/seed_<s>/final_errors/: a final evaluation that had errors
 DEFAULTS = {"obs": "low_dim", "landmark_ckpt": None, "train_config": [], "train_overrides": [], "eval_every": 0,
@@ -51,7 +53,7 @@ DEFAULTS = {"obs": "low_dim", "landmark_ckpt": None, "train_config": [], "train_
 
 def load_experiment(path: str | os.PathLike, overrides: list[str] = ()) -> dict:
     """The YAML, defaults filled in, then `key=value` overrides (e.g. seeds=[0] or final_eval.episodes=20)."""
-    cfg = merge(DEFAULTS, load_yaml(path))
+    cfg = merge(DEFAULTS, load_yaml(find_config(path)))
     missing = [k for k in REQUIRED if k not in cfg]
     if missing:
         raise KeyError(f"{path}: experiment config lacks {missing}")
