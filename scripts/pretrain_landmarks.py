@@ -1,72 +1,9 @@
 #!/usr/bin/env python
-"""Pretrain the unsupervised 16-landmark encoder on a dataset's frames.
+"""`python scripts/pretrain_landmarks.py ...` in a checkout is `iris-pretrain ...`: iris_vision/scripts/pretrain_landmarks.py."""
 
-    python scripts/pretrain_landmarks.py --dataset F.hdf5 [--config configs/landmark/lift.yaml]
-        [--max-steps N] [--out DIR] [--set section.key=value] ...
-
-Writes DIR/landmarks.ckpt (final), DIR/checkpoints/ (every trainer.checkpoint_every_steps, and
-last.ckpt), DIR/config.yaml (the config as run), DIR/logs/version_<i>/metrics.csv (one version per (re)start), DIR/tensorboard/, and
-pictures: DIR/pictures/step_<N>.png at each validation and DIR/landmarks.png at the end. Rerun the
-same command after an interruption to resume from DIR/checkpoints/last.ckpt.
-"""
-
-from __future__ import annotations
-
-import argparse
 import sys
-from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-
-
-def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--dataset", required=True, help="robomimic-layout HDF5 with obs/<camera>_image")
-    p.add_argument("--config", default="configs/landmark/lift.yaml", help="configs/landmark/<task>.yaml")
-    p.add_argument("--max-steps", type=int, default=None, help="shortcut for --set trainer.max_steps=N")
-    p.add_argument("--out", default=None, help="default: runs/landmarks/<dataset name>")
-    p.add_argument("--set", dest="overrides", action="extend", nargs="+", default=[], metavar="KEY=VALUE",
-                   help="override config values, e.g. --set data.batch_size=16 (repeatable)")
-    p.add_argument("--quiet", action="store_true")
-    args = p.parse_args(argv)
-
-    from iris_vision.cli import below_minimum
-
-    bad = below_minimum(args, max_steps=1)
-    if bad:
-        print(f"error: {bad}", file=sys.stderr)
-        return 2
-
-    # iris_vision for what landmark/ must not know (robots, renders): the output's lock, and the
-    # frames' orientation against a render of the dataset's own first state.
-    from iris_common.config import apply_overrides, load_yaml
-    from iris_common.files import check_new_output, output_lock
-    from iris_vision.config_files import find_config
-    from iris_vision.data.checks import check_frames_upright
-    from iris_vision.data.robomimic_hdf5 import DatasetError
-    from landmark.checkpoints import CheckpointError
-    from landmark.frames import only_camera
-    from landmark.train import pretrain
-
-    overrides = args.overrides + ([f"trainer.max_steps={args.max_steps}"] if args.max_steps is not None else [])
-    try:
-        cfg = apply_overrides(load_yaml(find_config(args.config)), overrides)
-    except (OSError, ValueError) as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
-    out = Path(args.out or ROOT / "runs" / "landmarks" / Path(args.dataset).stem)
-    try:
-        check_new_output(out, inputs=[args.dataset], directory=True)
-        with output_lock(out):
-            check_frames_upright(args.dataset, cfg["data"]["camera"] or only_camera(args.dataset))
-            final = pretrain(cfg, args.dataset, out, progress=not args.quiet)
-    # CheckpointError: an unreadable checkpoints/last.ckpt, or a resume with another dataset or config
-    except (DatasetError, CheckpointError) as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
-    print(f"wrote {final}; pictures in {out}/landmarks.png and {out}/pictures/")
-    return 0
-
+from iris_vision.scripts.pretrain_landmarks import main
 
 if __name__ == "__main__":
     sys.exit(main())

@@ -1,91 +1,9 @@
 #!/usr/bin/env python
-"""Train IRIS, its ablations or a baseline offline from a robomimic-layout HDF5 file.
+"""`python scripts/train_iris.py ...` in a checkout is `iris-train ...`: iris_vision/scripts/train_iris.py."""
 
-    python scripts/train_iris.py --obs {low_dim,image,image_proprio} --dataset F.hdf5 --out DIR
-        [--algo iris|iris_no_q|iris_no_goal_vae|bc|bc_rnn|bcq] [--config YAML ...]
-        [--set section.key=value ...] [--seed S] [--max-steps N] [--filter-key K]
-        [--landmark-ckpt C] [--resume]
-
-Config: configs/iris/base.yaml, then configs/iris/<algo>.yaml, then each --config file (a task
-file such as configs/iris/graph_reach.yaml), then --set overrides; the merged config is saved as
-DIR/config.yaml. --resume continues DIR from its last checkpoint with the config saved there
-(--max-steps may raise the step budget). Writes DIR/policy.ckpt, periodic checkpoints and
-DIR/logs/version_<k>/metrics.csv (one version per start or resume). SIGINT/SIGTERM stop at the end
-of a step, save it as DIR/checkpoints/last.ckpt and exit 130/143; a start killed before its first
-checkpoint is simply run again, with or without --resume.
-
---obs: low_dim reads state keys (data.obs_keys); image reads only the 16 landmarks (32-D) of the
-frames, the paper's setting; image_proprio reads the landmarks plus robot0_eef_pos, robot0_eef_quat
-and robot0_gripper_qpos (41-D on robosuite), robomimic's image-policy observations. The mode is
-recorded in the checkpoint, and the evaluator renders frames live for both image modes.
-"""
-
-from __future__ import annotations
-
-import argparse
-import os
 import sys
-from pathlib import Path
 
-from iris_vision.interrupts import exits_on_signals
-
-ALGOS = ["iris", "iris_no_q", "iris_no_goal_vae", "bc", "bc_rnn", "bcq"]
-OBS_MODES = ["low_dim", "image", "image_proprio"]  # iris_vision.data.sequence.OBS_MODES, without importing torch for --help
-
-
-@exits_on_signals("the last step is saved in OUT/checkpoints/last.ckpt when training had begun; rerun with --resume to continue")
-def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--obs", default="low_dim", choices=OBS_MODES)
-    p.add_argument("--dataset", required=True)
-    p.add_argument("--algo", default="iris", choices=ALGOS)
-    p.add_argument("--config", action="append", default=[], help="YAML merged over the defaults (repeatable)")
-    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
-                   help="override one config value, e.g. --set train.batch_size=50 (repeatable)")
-    p.add_argument("--seed", type=int)
-    p.add_argument("--max-steps", type=int)
-    p.add_argument("--filter-key", help="train / valid / best_10 / best_50, or 'none' for all demos")
-    p.add_argument("--landmark-ckpt", help="--obs image / image_proprio: compute landmarks from frames with this encoder")
-    p.add_argument("--out", required=True)
-    p.add_argument("--resume", action="store_true")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
-    args = p.parse_args(argv)
-    os.environ.setdefault("OMP_NUM_THREADS", "1")
-
-    from iris_vision.cli import below_minimum
-
-    bad = below_minimum(args, max_steps=1)
-    if bad:
-        print(f"error: {bad}", file=sys.stderr)
-        return 2
-
-    import yaml
-
-    from iris_common.config import apply_overrides
-    from iris_vision.algos.config import load_config
-    from iris_vision.data.robomimic_hdf5 import DatasetError
-    from iris_vision.eval.evaluate import rollout_evaluator
-    from iris_vision.training.run import train
-
-    shorthand = [f"train.seed={args.seed}"] if args.seed is not None else []
-    shorthand += [f"train.max_steps={args.max_steps}"] if args.max_steps is not None else []
-    if args.filter_key is not None:
-        shorthand.append("data.filter_key=" + ("null" if args.filter_key == "none" else args.filter_key))
-    try:
-        if args.resume:
-            cfg = apply_overrides(yaml.safe_load((Path(args.out) / "config.yaml").read_text()), args.overrides + shorthand)
-        else:
-            cfg = load_config(args.algo, args.config, args.overrides + shorthand)
-        # train.eval_every > 0: the periodic checkpoints are scored by closed-loop rollouts (cfg's `rollout:`)
-        scorer = rollout_evaluator(cfg) if int(cfg["train"]["eval_every"]) > 0 else None
-        train(cfg, args.dataset, args.out, obs_mode=args.obs, landmark_ckpt=args.landmark_ckpt, resume=args.resume,
-              evaluate=scorer, progress=not args.quiet)
-    except (DatasetError, FileNotFoundError, FileExistsError, KeyError, ValueError) as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
-    print(f"wrote {Path(args.out) / 'policy.ckpt'}")
-    return 0
-
+from iris_vision.scripts.train_iris import main
 
 if __name__ == "__main__":
     sys.exit(main())

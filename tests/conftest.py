@@ -1,6 +1,5 @@
 import hashlib
 import os
-import sys
 from pathlib import Path
 
 import h5py
@@ -8,7 +7,6 @@ import numpy as np
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "scripts"))
 
 from iris_vision.gl_backend import ensure_backend  # noqa: E402
 
@@ -48,7 +46,7 @@ def random_lift_file(tmp_path_factory, lift_env_args):
 @pytest.fixture(scope="session")
 def rendered_lift_file(random_lift_file, tmp_path_factory):
     """random_lift_file with 128x128 frontview frames, made by scripts/render_images.py."""
-    import render_images
+    from iris_vision.scripts import render_images
 
     out = tmp_path_factory.mktemp("render") / "frames.hdf5"
     before = sha256(random_lift_file)

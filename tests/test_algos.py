@@ -11,6 +11,7 @@ from iris_vision.algos import load_policy
 from iris_vision.algos.networks import Critics
 from iris_vision.algos.value import ActionValue
 from iris_vision.training.run import train
+
 from iris_helpers import tiny_config, write_lines
 
 ALGOS = ["bc", "bc_rnn", "bcq", "iris", "iris_no_q", "iris_no_goal_vae"]
@@ -73,6 +74,7 @@ def test_training_step_updates_target_by_tau(lines, tmp_path):
     model = train(cfg, lines, tmp_path / "run", progress=False)
     # Rebuild the initial networks from the same seed to know the target before the step.
     import lightning as L
+
     from iris_vision.algos import algo_class
 
     L.seed_everything(0, verbose=False)

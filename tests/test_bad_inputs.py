@@ -14,24 +14,20 @@ import sys
 from collections.abc import Callable
 from pathlib import Path
 
-import collect_demos
-import encode_landmarks
 import h5py
 
 # Imported before anything renders in this process (render_images --workers 1 renders here): importing
 # lightning pulls in triton, which crashes once an EGL context exists in the process.
 import lightning  # noqa: F401
 import numpy as np
-import pretrain_landmarks
 import pytest
-import render_images
-import run_experiment
 import torch
-import train_iris
-from conftest import ROOT, assert_same, contents, sha256
-from iris_helpers import write_lines
 
 from iris_common.files import lock_path, output_lock, partial_path
+from iris_vision.scripts import collect_demos, encode_landmarks, pretrain_landmarks, render_images, run_experiment, train_iris
+
+from conftest import ROOT, assert_same, contents, sha256
+from iris_helpers import write_lines
 
 # Pretraining small enough for a second or two: 4 landmarks of a narrow network, 2 steps.
 LANDMARK_TINY = ["data.image_size=32", "data.batch_size=4", "data.valid_frames=4", "data.gap=[1,3]", "model.width=8",

@@ -9,11 +9,12 @@ import time
 import h5py
 import numpy as np
 import pytest
-from conftest import ROOT
 
 from iris_vision.data.robomimic_hdf5 import demo_names, open_dataset, read_demo, read_masks
 from iris_vision.demos.collect import CollectSpec, collect
 from iris_vision.envs.graph_reach import GOAL, GOAL_RADIUS, START, GraphReachEnv, grid_points
+
+from conftest import ROOT
 
 COLLECT = str(ROOT / "scripts" / "collect_demos.py")
 
@@ -162,7 +163,7 @@ def test_collection_resumes_after_kill(lift_file, tmp_path):
 
 
 def test_dataset_info_on_a_file_we_did_not_write(tmp_path, capsys):
-    import dataset_info
+    from iris_vision.scripts import dataset_info
 
     path = tmp_path / "foreign.hdf5"
     with h5py.File(path, "w") as f:
@@ -180,7 +181,7 @@ def test_dataset_info_on_a_file_we_did_not_write(tmp_path, capsys):
 
 def test_graph_reach_frames_render_through_render_images(graph_file, tmp_path):
     """The image pipeline runs on Graph Reach too, cheaply: no model_file, no GL."""
-    import render_images
+    from iris_vision.scripts import render_images
 
     small = tmp_path / "two.hdf5"
     collect(CollectSpec(task="graph_reach", seed=0), 2, small, workers=1, progress=False)

@@ -109,10 +109,10 @@ def test_a_hung_worker_is_killed_and_its_episodes_are_errors(tmp_path):
 @pytest.fixture(scope="module")
 def image_iris(rendered_lift_file, tmp_path_factory):
     """(policy checkpoint, landmark checkpoint): IRIS on landmarks of live-rendered 128x128 frames."""
-    import pretrain_landmarks
-    from iris_helpers import tiny_config
-
+    from iris_vision.scripts import pretrain_landmarks
     from iris_vision.training.run import train
+
+    from iris_helpers import tiny_config
 
     d = tmp_path_factory.mktemp("image_iris")
     assert pretrain_landmarks.main(["--dataset", str(rendered_lift_file), "--out", str(d / "lm"), "--max-steps", "4", "--quiet",
@@ -170,14 +170,14 @@ def test_image_rollout_renders_encodes_and_records(image_iris, rendered_lift_fil
 
 
 def test_image_proprio_rollout_adds_the_robot_state_to_live_landmarks(image_iris, rendered_lift_file, tmp_path):
-    from iris_helpers import tiny_config
-
     from iris_vision.algos import load_policy
     from iris_vision.envs.robosuite_env import RobosuiteEnv
     from iris_vision.envs.robosuite_tasks import PROPRIO_KEYS
     from iris_vision.eval.config import EvaluationError
     from iris_vision.eval.rollout import Observer
     from iris_vision.training.run import train
+
+    from iris_helpers import tiny_config
 
     _, lm = image_iris
     train(tiny_config("iris", max_steps=3), rendered_lift_file, tmp_path / "run", obs_mode="image_proprio", landmark_ckpt=lm,
@@ -251,9 +251,10 @@ def test_evaluate_script_writes_metrics(image_iris, rendered_lift_file, tmp_path
 
 # --- experiments and reports ---------------------------------------------------------------------
 def test_experiment_trains_keeps_the_best_and_reports(tmp_path):
-    import make_report
-    import run_experiment
     import yaml
+
+    from iris_vision.scripts import make_report, run_experiment
+
     from iris_helpers import write_lines
 
     data = write_lines(tmp_path / "lines.hdf5", lengths=(30, 25, 3))
@@ -289,10 +290,10 @@ def test_experiment_trains_keeps_the_best_and_reports(tmp_path):
 
 
 def test_experiment_protocol_refuses_leaks_and_ambiguous_rules(tmp_path):
-    import run_experiment
     import yaml
 
     from iris_vision.experiment.runner import TRAIN_EVAL_SEED, load_experiment, selected_checkpoint
+    from iris_vision.scripts import run_experiment
 
     base = {"name": "p", "dataset": "d.hdf5", "algos": ["bc"], "seeds": [0], "subsets": ["train"], "eval_every": 5,
             "select": "best", "train_eval": {"episodes": 10}, "final_eval": {"episodes": 50, "seed": 1000}}
@@ -340,8 +341,10 @@ def _fake_run(root, subset, algo, seed, successes, lengths, curve=(), step=None)
 
 
 def test_report_on_a_synthetic_run_directory(tmp_path):
-    import make_report
     import yaml
+
+    from iris_vision.scripts import make_report
+
     from iris_helpers import write_lines
 
     data = write_lines(tmp_path / "lines.hdf5", lengths=(30, 25, 3))
@@ -379,9 +382,9 @@ def test_report_on_a_synthetic_run_directory(tmp_path):
 @pytest.fixture(scope="module")
 def lines_policy(tmp_path_factory):
     """A tiny BC policy for Graph Reach (trained on write_lines data), which never reaches the goal."""
-    from iris_helpers import tiny_config, write_lines
-
     from iris_vision.training.run import train
+
+    from iris_helpers import tiny_config, write_lines
 
     d = tmp_path_factory.mktemp("lines_policy")
     train(tiny_config("bc", max_steps=2), write_lines(d / "lines.hdf5"), d / "run", progress=False)
@@ -420,8 +423,10 @@ def test_experiment_with_evaluation_errors_is_not_recorded_as_finished(tmp_path,
     finished (no final/metrics.json, exit 3, the records in final_errors/), and a rerun evaluates it
     again instead of skipping it."""
     import h5py
-    import run_experiment
     import yaml
+
+    from iris_vision.scripts import run_experiment
+
     from iris_helpers import write_lines
 
     data = write_lines(tmp_path / "lines.hdf5")

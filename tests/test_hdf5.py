@@ -7,7 +7,14 @@ import numpy as np
 import pytest
 
 from iris_vision.data.robomimic_hdf5 import (
-    DatasetError, Demo, demo_names, open_dataset, read_demo, read_env_args, read_masks, write_dataset,
+    DatasetError,
+    Demo,
+    demo_names,
+    open_dataset,
+    read_demo,
+    read_env_args,
+    read_masks,
+    write_dataset,
 )
 
 

@@ -7,12 +7,13 @@ import numpy as np
 import pytest
 import torch
 
-from conftest import ROOT, assert_same, contents, sha256
-from landmark import LandmarkEncoder
 from iris_common.config import apply_overrides, load_yaml
+from landmark import LandmarkEncoder
 from landmark.losses import equivariance
 from landmark.spatial import gaussian_maps, pixel_centres, spatial_softmax
 from landmark.warps import random_tps, warp_images, warp_points
+
+from conftest import ROOT, assert_same, contents, sha256
 
 TINY = ["data.batch_size=4", "data.valid_frames=8", "model.width=16", "trainer.val_every_steps=4",
         "trainer.checkpoint_every_steps=4", "trainer.accelerator=cpu"]
@@ -101,7 +102,7 @@ def test_training_steps_lower_the_loss_on_real_frames(rendered_lift_file):
 
 @pytest.fixture(scope="module")
 def trained(rendered_lift_file, tmp_path_factory):
-    import pretrain_landmarks
+    from iris_vision.scripts import pretrain_landmarks
 
     out = tmp_path_factory.mktemp("landmarks")
     assert pretrain_landmarks.main(["--dataset", str(rendered_lift_file), "--out", str(out), "--max-steps", "8",
@@ -121,7 +122,7 @@ def test_pretrain_writes_checkpoints_config_logs_and_pictures(trained):
 
 
 def test_resume_continues_the_step_count(trained, rendered_lift_file):
-    import pretrain_landmarks
+    from iris_vision.scripts import pretrain_landmarks
 
     assert pretrain_landmarks.main(["--dataset", str(rendered_lift_file), "--out", str(trained), "--max-steps", "12",
                                     "--quiet", *TINY_FLAGS]) == 0
@@ -140,7 +141,7 @@ def test_checkpoint_round_trip_gives_identical_deterministic_codes(trained, rend
 
 
 def test_encode_adds_landmarks_and_leaves_the_rest_byte_for_byte(trained, rendered_lift_file, tmp_path):
-    import encode_landmarks
+    from iris_vision.scripts import encode_landmarks
 
     before = sha256(rendered_lift_file)
     out = tmp_path / "encoded.hdf5"
@@ -168,7 +169,7 @@ def test_encode_adds_landmarks_and_leaves_the_rest_byte_for_byte(trained, render
 
 
 def test_checkpoint_that_does_not_match_the_dataset_is_a_clear_error(trained, rendered_lift_file, tmp_path, capsys):
-    import encode_landmarks
+    from iris_vision.scripts import encode_landmarks
 
     ckpt = trained / "landmarks.ckpt"
     state = torch.load(ckpt, weights_only=True)
@@ -200,7 +201,7 @@ def test_lattice_warp_matches_the_per_pixel_spline():
 
 
 def test_probe_scores_landmarks_beside_both_baselines(trained, rendered_lift_file, tmp_path, capsys):
-    import probe_landmarks
+    from iris_vision.scripts import probe_landmarks
 
     out = tmp_path / "probe.md"
     assert probe_landmarks.main(["--ckpt", str(trained / "landmarks.ckpt"), "--dataset", str(rendered_lift_file),

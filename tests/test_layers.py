@@ -20,6 +20,7 @@ LAYERS = [
     ["iris_vision.demos", "iris_vision.algos", "iris_vision.datasets", "iris_vision.viz"],
     ["iris_vision.training", "iris_vision.eval"],
     ["iris_vision.experiment"],
+    ["iris_vision.scripts"],
 ]
 LAYER = {component: i for i, layer in enumerate(LAYERS) for component in layer}
 

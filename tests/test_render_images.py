@@ -10,10 +10,11 @@ import time
 import h5py
 import numpy as np
 import pytest
-from conftest import ROOT, assert_same, contents
 
 from iris_vision.envs.robosuite_env import RobosuiteEnv
 from iris_vision.render.renderer import NOISE_THRESHOLD, CorruptFrameError, RenderSpec, SceneRenderer, frame_noise
+
+from conftest import ROOT, assert_same, contents
 
 SCRIPT = str(ROOT / "scripts" / "render_images.py")
 
@@ -38,7 +39,7 @@ def test_output_has_upright_frames_and_everything_else(random_lift_file, rendere
 def test_next_obs_images_and_second_render_matches(random_lift_file, rendered_lift_file, tmp_path):
     """Our files have next_obs, so frames get next_obs images: obs shifted by one, the last rendered
     from the demo's final_state; a file without final_state (robomimic's) gets the last action replayed."""
-    import render_images
+    from iris_vision.scripts import render_images
 
     with h5py.File(rendered_lift_file, "r") as f, h5py.File(random_lift_file, "r") as src:
         obs = f["data/demo_0/obs/frontview_image"][()]
@@ -87,14 +88,14 @@ def test_resume_after_kill_gives_the_same_file(random_lift_file, rendered_lift_f
 
 
 def test_refuses_to_overwrite_input(random_lift_file, capsys):
-    import render_images
+    from iris_vision.scripts import render_images
 
     assert render_images.main(["--dataset", str(random_lift_file), "--out", str(random_lift_file), "--quiet"]) == 2
     assert "never modified in place" in capsys.readouterr().err
 
 
 def test_bad_input_is_a_clear_error(tmp_path, capsys):
-    import render_images
+    from iris_vision.scripts import render_images
 
     bad = tmp_path / "bad.hdf5"
     with h5py.File(bad, "w") as f:
@@ -132,8 +133,7 @@ def test_corrupt_read_back_is_rerendered_and_counted(lift_env_args):
 
 def test_landmark_ckpt_picks_its_camera_and_size(random_lift_file, tmp_path, capsys):
     """A 64 px frontview_framed encoder: --landmark-ckpt renders 64 px frontview_framed frames, and refuses another --size."""
-    import pretrain_landmarks
-    import render_images
+    from iris_vision.scripts import pretrain_landmarks, render_images
 
     frames = tmp_path / "framed64.hdf5"
     assert render_images.main(["--dataset", str(random_lift_file), "--out", str(frames), "--camera", "frontview_framed",
@@ -179,7 +179,8 @@ def _render_two_workers(src, out, stderr=subprocess.PIPE):
 def test_a_worker_killed_mid_render_is_replaced_and_the_file_is_the_same(uneven_lift_file, tmp_path):
     """SIGKILL (as the OOM killer or a GL segfault) to the workers while one renders the long demo: the
     run neither hangs nor fails; a new worker renders that demo again, to the same file as one worker."""
-    import render_images
+    from iris_vision.scripts import render_images
+
     from conftest import state, wait_for, workers
 
     out, parts = tmp_path / "out.hdf5", tmp_path / "out.hdf5.parts"

@@ -75,7 +75,7 @@ def mujoco_py_stub(work):
 @pytest.fixture(scope="module")
 def collected(work):
     """Two scripted Lift demos from scripts/collect_demos.py."""
-    import collect_demos
+    from iris_vision.scripts import collect_demos
 
     path = work / "lift.hdf5"
     argv = ["--task", "lift", "--num-demos", "2", "--seed", "0", "--workers", "1", "--quiet", "--out", str(path)]
@@ -86,8 +86,7 @@ def collected(work):
 @pytest.fixture(scope="module")
 def encoded(rendered_lift_file, work):
     """rendered_lift_file (scripts/render_images.py) with landmarks from scripts/encode_landmarks.py."""
-    import encode_landmarks
-    import pretrain_landmarks
+    from iris_vision.scripts import encode_landmarks, pretrain_landmarks
 
     assert pretrain_landmarks.main(["--dataset", str(rendered_lift_file), "--out", str(work / "lm"), "--max-steps", "2",
                                     "--quiet", *LANDMARK_TINY]) == 0
@@ -139,9 +138,9 @@ def converted(collected, mujoco_py_stub):
 
 def test_a_robomimic_converted_file_trains_and_evaluates_with_the_default_keys(converted, tmp_path):
     import evaluate as evaluate_script
-    import train_iris
 
     from iris_vision.algos import load_policy
+    from iris_vision.scripts import train_iris
 
     path, _ = converted
     with h5py.File(path, "r") as f:
@@ -161,7 +160,7 @@ def test_a_robomimic_converted_file_trains_and_evaluates_with_the_default_keys(c
 
 
 def test_a_partial_conversion_warns_of_its_masks_and_refuses_only_a_run_on_one(converted, tmp_path, caplog, capsys):
-    import train_iris
+    from iris_vision.scripts import train_iris
 
     _, first = converted
     with h5py.File(first, "r") as f:

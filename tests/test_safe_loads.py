@@ -12,22 +12,22 @@ from pathlib import Path
 
 import evaluate as evaluate_script
 import numpy as np
-import pretrain_landmarks
 import pytest
 import torch
-import train_iris
 import yaml
-from conftest import ROOT, sha256
-from iris_helpers import tiny_config, write_lines
 
 from iris_common.config import apply_overrides, load_yaml
 from iris_vision.algos import load_policy
 from iris_vision.datasets.encode_landmarks import encode_dataset
+from iris_vision.scripts import pretrain_landmarks, train_iris
 from iris_vision.training.callbacks import AtomicCheckpointIO
 from iris_vision.training.run import train
 from landmark.checkpoints import CheckpointError
 from landmark.encoder import LandmarkEncoder
 from landmark.train import pretrain
+
+from conftest import ROOT, sha256
+from iris_helpers import tiny_config, write_lines
 
 # Landmark pretraining small enough to take about a second: 32 px random frames, 4 landmarks, 2 steps.
 LANDMARK_TINY = ["data.image_size=32", "data.batch_size=4", "data.valid_frames=4", "data.gap=[1,3]", "model.width=8",

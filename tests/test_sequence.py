@@ -3,11 +3,12 @@
 import numpy as np
 import pytest
 import torch
-from iris_helpers import write_lines
 
 from iris_vision.algos.value import window_transition
 from iris_vision.data.robomimic_hdf5 import DatasetError
 from iris_vision.data.sequence import DataConfig, SequenceDataModule
+
+from iris_helpers import write_lines
 
 
 @pytest.fixture

@@ -3,12 +3,13 @@
 import numpy as np
 import pytest
 import torch
-from conftest import ROOT
 
 from iris_vision.envs.robosuite_env import RobosuiteEnv
 from iris_vision.envs.robosuite_tasks import make_env_args
 from iris_vision.render.renderer import RenderSpec
 from landmark import LandmarkEncoder
+
+from conftest import ROOT
 
 SHIPPED = {"lift": ROOT / "results" / "landmarks" / "lift.ckpt", "can": ROOT / "results" / "landmarks" / "can.ckpt"}
 

@@ -9,9 +9,10 @@ import pytest
 import torch
 import yaml
 
-import train_iris
 from iris_vision.algos import load_policy
+from iris_vision.scripts import train_iris
 from iris_vision.training.run import train
+
 from iris_helpers import tiny_config, write_lines
 
 SMALL = ["--set", "train.batch_size=16", "--set", "train.log_every=5", "--set", "train.precision=32-true", "--set", "train.ckpt_every=5",

@@ -1,0 +1,50 @@
+#!/usr/bin/env python
+"""Print a dataset's statistics and write its pictures.
+
+    python scripts/dataset_info.py --dataset F.hdf5 [--out-dir DIR]
+
+Prints demos, transitions, length mean/std/min/max, strategies, injected-suboptimality totals and
+filter keys; writes DIR/<name>_lengths.png, and for Graph Reach DIR/<name>_paths.png. Works on any
+robomimic-layout file.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--dataset", required=True)
+    p.add_argument("--out-dir", default=None, help="where the PNGs go (default: beside the dataset)")
+    args = p.parse_args(argv)
+
+    from iris_vision.data.info import dataset_info
+    from iris_vision.data.robomimic_hdf5 import DatasetError, open_dataset
+    from iris_vision.envs.graph_reach import ENV_NAME
+    from iris_vision.viz.dataset_plots import graph_reach_paths, length_histogram
+
+    path = Path(args.dataset)
+    out_dir = Path(args.out_dir) if args.out_dir else path.parent
+    out_dir.mkdir(parents=True, exist_ok=True)
+    try:
+        f = open_dataset(path)
+    except DatasetError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    with f:
+        info = dataset_info(f)
+        print("\n".join(info.lines()))
+        pictures = [out_dir / f"{path.stem}_lengths.png"]
+        length_histogram(info.lengths, f"{path.name}: {len(info.lengths)} demos", pictures[0])
+        if info.env_name == ENV_NAME:
+            pictures.append(out_dir / f"{path.stem}_paths.png")
+            graph_reach_paths(f, pictures[-1])
+    print("wrote " + ", ".join(str(p) for p in pictures))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

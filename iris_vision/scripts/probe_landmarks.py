@@ -1,0 +1,47 @@
+#!/usr/bin/env python
+"""Linear probe of landmark codes: how well they give the end-effector, object and gripper state.
+
+    python scripts/probe_landmarks.py --ckpt runs/landmarks/X/landmarks.ckpt --dataset F.hdf5 [--out probe.md]
+
+Ridge regression from the codes to robot0_eef_pos, the object position (cube_pos / Can_pos) and the
+gripper opening, fitted on the training demos (mask/train) and scored on held-out demos
+(mask/valid): R² and mean error in cm, beside PCA-32 of pixels and the untrained architecture on
+the same split; plus landmark jitter between consecutive frames relative to their motion.
+Writes the table to --out (default: probe.md beside the checkpoint).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--ckpt", required=True)
+    p.add_argument("--dataset", required=True)
+    p.add_argument("--train-key", default="train")
+    p.add_argument("--valid-key", default="valid")
+    p.add_argument("--out", default=None)
+    p.add_argument("--quiet", action="store_true")
+    args = p.parse_args(argv)
+
+    from iris_vision.eval.landmark_probe import format_probe, probe
+    from landmark import LandmarkEncoder
+
+    try:
+        encoder = LandmarkEncoder.load(args.ckpt)
+        result = probe(encoder, args.dataset, args.train_key, args.valid_key, progress=not args.quiet)
+    except (OSError, ValueError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    table = f"Probe of {args.ckpt} on {args.dataset} (train: mask/{args.train_key}, scored: mask/{args.valid_key})\n\n" + format_probe(result)
+    print(table)
+    out = Path(args.out or Path(args.ckpt).with_name("probe.md"))
+    out.write_text(table + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
