@@ -3,7 +3,7 @@ it goes when eval_every > 0) and then one checkpoint, chosen by the experiment's
 evaluated on the full set of fixed instances. Rerunning the same command skips finished runs and
 resumes interrupted ones.
 
-Protocol (issue 12), checked by load_experiment so that every row of a table is measured alike:
+The protocol, checked by load_experiment so that every row of a table is measured alike:
   - select: final (the default) tests each run's last checkpoint; select: best tests the best of the
     periodic checkpoints by the training-time evaluation (train_eval), as the paper did, and so
     needs eval_every > 0.
