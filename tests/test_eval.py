@@ -6,7 +6,6 @@ import os
 import signal
 import time
 
-import evaluate as evaluate_script
 import numpy as np
 import pytest
 
@@ -14,6 +13,7 @@ from iris_vision.envs.graph_reach import GOAL, make_env_args
 from iris_vision.eval.config import EvalConfig
 from iris_vision.eval.evaluate import evaluate, read_traces, write_outputs
 from iris_vision.eval.metrics import EpisodeResult, episode_return, summarize
+from iris_vision.scripts import evaluate as evaluate_script
 
 
 # --- metrics ------------------------------------------------------------------------------------

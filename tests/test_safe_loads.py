@@ -10,7 +10,6 @@ import subprocess
 import sys
 from pathlib import Path
 
-import evaluate as evaluate_script
 import numpy as np
 import pytest
 import torch
@@ -19,6 +18,7 @@ import yaml
 from iris_common.config import apply_overrides, load_yaml
 from iris_vision.algos import load_policy
 from iris_vision.datasets.encode_landmarks import encode_dataset
+from iris_vision.scripts import evaluate as evaluate_script
 from iris_vision.scripts import pretrain_landmarks, train_iris
 from iris_vision.training.callbacks import AtomicCheckpointIO
 from iris_vision.training.run import train
