@@ -138,7 +138,8 @@ def main(argv: list[str] | None = None) -> int:
     start = time.perf_counter()
     codes = [enc(f[None]) for f in frames]
     enc_ms = (time.perf_counter() - start) / len(frames) * 1e3
-    assert np.allclose(np.concatenate([c.numpy() for c in codes]), np.concatenate([o["landmarks"] for o in rec.obs]), atol=1e-5), \
+    seen = np.concatenate([o["landmarks"] for o in rec.obs])
+    assert np.allclose(np.concatenate([c.numpy() for c in codes]), seen, atol=1e-5), \
         "the evaluator's landmarks differ from the encoder's on the replayed frames"
     def policy_ms(dtype) -> float:
         torch.manual_seed(0)
@@ -153,9 +154,12 @@ def main(argv: list[str] | None = None) -> int:
 
     print("\n| loop | env steps/s | ms/step | vs bare |\n|---|---|---|---|")
     print(f"| bare: env.step + env.render (same states) | {bare_sps:.1f} | {1e3 / bare_sps:.1f} | 1.00 |")
-    print(f"| evaluator: + landmark encoder + policy | {eval_sps:.1f} | {1e3 / eval_sps:.1f} | {bare_sps / eval_sps:.2f}x slower |")
-    print(f"| evaluator, policy under bf16 autocast | {bf16_sps:.1f} | {1e3 / bf16_sps:.1f} | {bare_sps / bf16_sps:.2f}x slower |")
-    print(f"\nalone, on the recorded inputs: encoder {enc_ms:.1f} ms/frame ({100 * enc_ms * bare_sps / 1e3:.0f} % of a bare step); "
+    print(f"| evaluator: + landmark encoder + policy | {eval_sps:.1f} | {1e3 / eval_sps:.1f} | "
+          f"{bare_sps / eval_sps:.2f}x slower |")
+    print(f"| evaluator, policy under bf16 autocast | {bf16_sps:.1f} | {1e3 / bf16_sps:.1f} | "
+          f"{bare_sps / bf16_sps:.2f}x slower |")
+    print(f"\nalone, on the recorded inputs: encoder {enc_ms:.1f} ms/frame "
+          f"({100 * enc_ms * bare_sps / 1e3:.0f} % of a bare step); "
           f"policy {pol_ms:.1f} ms/step fp32, {pol_bf16_ms:.1f} bf16 ({100 * pol_ms * bare_sps / 1e3:.0f} % / "
           f"{100 * pol_bf16_ms * bare_sps / 1e3:.0f} %; IRIS re-plans every {policy.cfg.get('horizon', '?')} steps, included)")
     same = sum(a.success == b.success and a.length == b.length for a, b in zip(ev.episodes, bf16.episodes))

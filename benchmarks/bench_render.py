@@ -115,7 +115,8 @@ def main() -> None:
     print(f"  robosuite loop ({args.baseline[:3]}) : {n / t_base:6.1f} frames/s  ({t_base:.1f} s)")
     print(f"  render_images.py ({args.workers} w) : {n / t_ours:6.1f} frames/s  ({t_ours:.1f} s)")
     print(f"  ratio                  : {t_base / t_ours:6.2f}x")
-    print(f"  ours vs baseline frames: PSNR {psnr:.1f} dB, mean |diff| {np.abs(diff).mean():.3f} grey levels, max {np.abs(diff).max():.0f}")
+    print(f"  ours vs baseline frames: PSNR {psnr:.1f} dB, mean |diff| {np.abs(diff).mean():.3f} grey levels, "
+          f"max {np.abs(diff).max():.0f}")
 
 
 if __name__ == "__main__":

@@ -29,7 +29,8 @@ class LandmarkPictures(L.Callback):
         landmarks, recon = module.landmarks_and_reconstructions(frames, sources)
         valid = dm.valid
         d = 0
-        over_time = torch.from_numpy(valid.images[valid.start[d] + np.linspace(0, valid.lengths[d] - 1, self.count).round().astype(int)])
+        steps = np.linspace(0, valid.lengths[d] - 1, self.count).round().astype(int)
+        over_time = torch.from_numpy(valid.images[valid.start[d] + steps])
         time_landmarks, _ = module.landmarks_and_reconstructions(over_time, over_time)
         rows = [draw_landmarks(frames.numpy(), landmarks.numpy()), draw_landmarks(recon.numpy(), landmarks.numpy()),
                 draw_landmarks(sources.numpy(), np.zeros((self.count, 0, 2))),

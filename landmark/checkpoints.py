@@ -61,7 +61,8 @@ def load_checkpoint(path: str | os.PathLike, what: str = "checkpoint",
                                   f"do not use this file; {fix}") from None
         detail = re.search(r"WeightsUnpickler error:\s*(\S[^\n]*)", str(e))  # e.g. a plain pickle's "Unsupported operand"
         raise CheckpointError(path, f"{what} is truncated or corrupt "
-                              f"({detail[1].strip() if detail else _first_sentence(e)}; nothing in the file was run)", fix) from None
+                              f"({detail[1].strip() if detail else _first_sentence(e)}; nothing in the file was run)",
+                              fix) from None
     # Broad on purpose: torch reports a damaged file as whatever its reader hit first, a truncated zip
     # (RuntimeError), an empty file (EOFError), other bytes (KeyError, ...); each means the same to the user.
     except Exception as e:  # noqa: BLE001

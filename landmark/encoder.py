@@ -39,7 +39,7 @@ class LandmarkEncoder(nn.Module):
         return 2 * self.cfg.num_landmarks
 
     @classmethod
-    def load(cls, path: str | os.PathLike, device: str | torch.device = "cpu") -> "LandmarkEncoder":
+    def load(cls, path: str | os.PathLike, device: str | torch.device = "cpu") -> LandmarkEncoder:
         path = Path(path)
         ckpt = load_checkpoint(path, "landmark checkpoint", "train one with scripts/pretrain_landmarks.py, or copy its "
                                "landmarks.ckpt again")

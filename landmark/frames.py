@@ -97,7 +97,8 @@ def load_frames(path: str | os.PathLike, demos: list[str], camera: str, image_si
             g = f["data"][name]
             if "obs" not in g or key not in g["obs"]:
                 raise DatasetError(path, f"has no frames for camera '{camera}'",
-                                   f"render them: python scripts/render_images.py --dataset {path} --out OUT.hdf5 --camera {camera}",
+                                   f"render them: python scripts/render_images.py --dataset {path} --out OUT.hdf5 "
+                                   f"--camera {camera}",
                                    demo=name, key=f"obs/{key}")
             d = g["obs"][key]
             if d.dtype != np.uint8 or d.ndim != 4 or d.shape[3] != 3:

@@ -18,7 +18,8 @@ def motion_weights(target: torch.Tensor, source: torch.Tensor, background: torch
     return floor + diff
 
 
-def weighted_reconstruction(pred: torch.Tensor, target: torch.Tensor, weights: torch.Tensor, scales: int, ssim_weight: float) -> torch.Tensor:
+def weighted_reconstruction(pred: torch.Tensor, target: torch.Tensor, weights: torch.Tensor, scales: int,
+                            ssim_weight: float) -> torch.Tensor:
     """Weighted L1 at `scales` resolutions (full, 1/2, ...) plus weighted (1 - SSIM) at full size."""
     loss = pred.new_zeros(())
     p, t, w = pred, target, weights

@@ -29,7 +29,8 @@ class LandmarkModule(L.LightningModule):
         for section, given, keys in (("loss", loss, LOSS_KEYS), ("augment", augment, AUGMENT_KEYS)):
             missing = [k for k in keys if k not in given]
             if missing:
-                raise ValueError(f"landmark config section '{section}' lacks {missing}; fix: copy them from configs/landmark/lift.yaml")
+                raise ValueError(f"landmark config section '{section}' lacks {missing}; "
+                                 "fix: copy them from configs/landmark/lift.yaml")
         self.loss_cfg, self.aug = dict(loss), dict(augment)
         self.jitter = colour_jitter(*self.aug["jitter"])
         self.register_buffer("background", torch.zeros(3, self.model.cfg.image_size, self.model.cfg.image_size))
@@ -76,7 +77,8 @@ class LandmarkModule(L.LightningModule):
         return torch.optim.Adam(self.model.parameters(), lr=o["lr"], weight_decay=o.get("weight_decay", 0.0))
 
     @torch.no_grad()
-    def landmarks_and_reconstructions(self, target_u8: torch.Tensor, source_u8: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    def landmarks_and_reconstructions(self, target_u8: torch.Tensor,
+                                      source_u8: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Eval-mode landmarks (B, K, 2) and reconstructions (B, H, W, 3) uint8, for pictures."""
         was_training = self.training
         self.eval()

@@ -39,7 +39,8 @@ def fit_probe(x_train: np.ndarray, y_train: np.ndarray, groups: np.ndarray) -> t
     held = np.isin(groups, ids[-max(1, len(ids) // 5):])
     if held.all():
         return ridge_fit(x_train, y_train, ALPHAS[0])
-    scores = [mean_error(y_train[held], ridge_predict(ridge_fit(x_train[~held], y_train[~held], a), x_train[held])) for a in ALPHAS]
+    scores = [mean_error(y_train[held], ridge_predict(ridge_fit(x_train[~held], y_train[~held], a), x_train[held]))
+              for a in ALPHAS]
     return ridge_fit(x_train, y_train, ALPHAS[int(np.argmin(scores))])
 
 

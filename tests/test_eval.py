@@ -116,10 +116,11 @@ def image_iris(rendered_lift_file, tmp_path_factory):
 
     d = tmp_path_factory.mktemp("image_iris")
     assert pretrain_landmarks.main(["--dataset", str(rendered_lift_file), "--out", str(d / "lm"), "--max-steps", "4", "--quiet",
-                                    "--set", "data.batch_size=4", "data.valid_frames=8", "model.width=16", "trainer.val_every_steps=4",
-                                    "trainer.checkpoint_every_steps=4", "trainer.accelerator=cpu"]) == 0
-    train(tiny_config("iris", max_steps=3), rendered_lift_file, d / "iris", obs_mode="image", landmark_ckpt=d / "lm" / "landmarks.ckpt",
-          progress=False)
+                                    "--set", "data.batch_size=4", "data.valid_frames=8", "model.width=16",
+                                    "trainer.val_every_steps=4", "trainer.checkpoint_every_steps=4",
+                                    "trainer.accelerator=cpu"]) == 0
+    train(tiny_config("iris", max_steps=3), rendered_lift_file, d / "iris", obs_mode="image",
+          landmark_ckpt=d / "lm" / "landmarks.ckpt", progress=False)
     return d / "iris" / "policy.ckpt", d / "lm" / "landmarks.ckpt"
 
 

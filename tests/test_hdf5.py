@@ -73,7 +73,8 @@ CASES = {
                                f["data/demo_6/obs"].create_dataset("frontview_image", data=np.zeros((5, 8, 8, 3), np.float32))),
                     "demo_6: 'obs/frontview_image': is float32", {"image_keys": ["frontview_image"]}),
     "image size": (lambda f: None, "images are 8x8, expected 128x128", {"image_keys": ["frontview_image"], "image_size": 128}),
-    "image missing": (lambda f: f["data/demo_7/obs"].__delitem__("frontview_image"), "render_images.py", {"image_keys": ["frontview_image"]}),
+    "image missing": (lambda f: f["data/demo_7/obs"].__delitem__("frontview_image"), "render_images.py",
+                      {"image_keys": ["frontview_image"]}),
     "bad env_args": (lambda f: f["data"].attrs.__setitem__("env_args", "{not json"), "env_args", {}),
     "total mismatch": (lambda f: f["data"].attrs.__setitem__("total", 3), "['total'] is 3", {}),
 }

@@ -103,7 +103,9 @@ class _MeanColourEncoder:
 def test_landmarks_computed_from_frames(tmp_path):
     import numpy as np
 
-    frames = lambda n: np.repeat(np.arange(n, dtype=np.uint8)[:, None, None, None], 8 * 8 * 3, 1).reshape(n, 8, 8, 3)
+    def frames(n):
+        return np.repeat(np.arange(n, dtype=np.uint8)[:, None, None, None], 8 * 8 * 3, 1).reshape(n, 8, 8, 3)
+
     path = write_lines(tmp_path / "frames.hdf5", lengths=(12, 5), extra_obs={"frontview_image": frames})
     ckpt = tmp_path / "enc.ckpt"
     ckpt.write_bytes(b"weights")

@@ -15,7 +15,8 @@ from iris_vision.training.run import train
 
 from iris_helpers import tiny_config, write_lines
 
-SMALL = ["--set", "train.batch_size=16", "--set", "train.log_every=5", "--set", "train.precision=32-true", "--set", "train.ckpt_every=5",
+SMALL = ["--set", "train.batch_size=16", "--set", "train.log_every=5", "--set", "train.precision=32-true",
+         "--set", "train.ckpt_every=5",
          "--set", "algo.actor.lstm_hidden=16", "--set", "algo.actor.lstm_layers=1", "--set", "algo.goal.hidden=[16]",
          "--set", "algo.horizon=4", "--quiet"]
 
@@ -46,7 +47,8 @@ def test_run_directory_and_resume(lines, tmp_path):
 
 def test_resume_with_other_observation_widths_is_a_clear_error(lines, tmp_path, capsys):
     out = tmp_path / "run"
-    assert train_iris.main(["--dataset", str(lines), "--algo", "iris_no_goal_vae", "--out", str(out), "--max-steps", "5"] + SMALL) == 0
+    argv = ["--dataset", str(lines), "--algo", "iris_no_goal_vae", "--out", str(out), "--max-steps", "5"]
+    assert train_iris.main(argv + SMALL) == 0
     wider = write_lines(tmp_path / "wide.hdf5", lengths=(20,), width=3)
     assert train_iris.main(["--dataset", str(wider), "--out", str(out), "--resume", "--max-steps", "10", "--quiet"]) == 2
     err = capsys.readouterr().err
@@ -63,7 +65,8 @@ def test_image_observations_from_stored_landmarks(tmp_path):
     ckpt.write_bytes(b"encoder weights")
     sha = hashlib.sha256(ckpt.read_bytes()).hexdigest()
     rng = np.random.default_rng(0)
-    path = write_lines(tmp_path / "lm.hdf5", lengths=(20, 15), extra_obs={"landmarks": lambda n: rng.uniform(-1, 1, (n, 32)).astype(np.float32)},
+    path = write_lines(tmp_path / "lm.hdf5", lengths=(20, 15),
+                       extra_obs={"landmarks": lambda n: rng.uniform(-1, 1, (n, 32)).astype(np.float32)},
                        attrs={"landmark_ckpt": str(ckpt), "landmark_ckpt_sha256": sha, "landmark_camera": "frontview",
                               "render_spec": json.dumps({"camera": "frontview", "size": 128, "fast": True})})
     model = train(tiny_config("iris", max_steps=5), path, tmp_path / "run", obs_mode="image", progress=False)
@@ -94,7 +97,8 @@ def _landmark_file(path, proprio: bool):
     rng = np.random.default_rng(0)
     extra = {"landmarks": lambda n: rng.uniform(-1, 1, (n, 32)).astype(np.float32)}
     if proprio:
-        extra.update({"robot0_eef_pos": lambda n: rng.normal(0, 0.05, (n, 3)), "robot0_eef_quat": lambda n: rng.normal(0, 0.1, (n, 4)),
+        extra.update({"robot0_eef_pos": lambda n: rng.normal(0, 0.05, (n, 3)),
+                      "robot0_eef_quat": lambda n: rng.normal(0, 0.1, (n, 4)),
                       "robot0_gripper_qpos": lambda n: rng.uniform(-0.04, 0.04, (n, 2))})
     return write_lines(path, lengths=(20, 15), extra_obs=extra)
 

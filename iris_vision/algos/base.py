@@ -24,7 +24,7 @@ from iris_common.files import file_sha256
 from iris_vision.data.sequence import LANDMARK_KEY, ObsSpec
 from landmark.checkpoints import CheckpointError, load_checkpoint
 
-ALGOS: dict[str, type["PolicyModule"]] = {}
+ALGOS: dict[str, type[PolicyModule]] = {}
 EMBED_ENCODER_MAX_BYTES = 20 * 1024 * 1024
 
 
@@ -152,7 +152,8 @@ class PolicyModule(L.LightningModule):
                     self._encoder = LandmarkEncoder.load(p)
             else:
                 if not blob.get("path") or not Path(blob["path"]).exists():
-                    raise FileNotFoundError(f"landmark encoder checkpoint {blob.get('path')!r} not found and not embedded in the policy")
+                    raise FileNotFoundError(f"landmark encoder checkpoint {blob.get('path')!r} not found and not embedded "
+                                            "in the policy")
                 if blob.get("sha256") and file_sha256(blob["path"]) != blob["sha256"]:
                     raise ValueError(f"{blob['path']}: sha256 differs from the one the policy was trained with")
                 self._encoder = LandmarkEncoder.load(blob["path"])

@@ -7,7 +7,7 @@ no bootstrap when a terminal step lies within the transition. n = 1 is the paper
 
 from __future__ import annotations
 
-from typing import Callable
+from collections.abc import Callable
 
 import torch
 from torch import nn
@@ -48,7 +48,8 @@ class ActionValue(nn.Module):
         target = self.td_target(tr, perturb)
         q = self.critics.q(tr["obs"], tr["action"])
         td = ((q - target.unsqueeze(0)) ** 2).mean(1).sum()
-        return vae_loss + td, {"q": q.mean().detach(), "td": td.detach(), "action_recon": vae_logs["recon"], "action_kl": vae_logs["kl"]}
+        logs = {"q": q.mean().detach(), "td": td.detach(), "action_recon": vae_logs["recon"], "action_kl": vae_logs["kl"]}
+        return vae_loss + td, logs
 
     @torch.no_grad()
     def td_target(self, tr: dict[str, torch.Tensor], perturb: Callable | None = None) -> torch.Tensor:

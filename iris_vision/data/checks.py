@@ -37,7 +37,8 @@ def env_for_file(path: str | os.PathLike, env_args: dict, render=None):
             return envs.make_env(env_args, render)
         except TypeError as e:  # env_kwargs that GraphReachEnv does not take
             raise DatasetError(path, f"Graph Reach cannot be built from env_args ({_first_line(e)})",
-                               "correct data.attrs['env_args'] env_kwargs to max_step and goal_radius", key=ENV_ARGS_KEY) from None
+                               "correct data.attrs['env_args'] env_kwargs to max_step and goal_radius",
+                               key=ENV_ARGS_KEY) from None
     # robosuite_env first: importing it picks the GL backend, which must happen before mujoco loads.
     import iris_vision.envs.robosuite_env  # noqa: F401  # isort: skip
     import robosuite  # isort: skip

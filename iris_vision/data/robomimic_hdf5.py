@@ -13,9 +13,9 @@ from __future__ import annotations
 import json
 import logging
 import os
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Iterable
 
 import h5py
 import numpy as np
@@ -138,7 +138,8 @@ def validate(
         raise DatasetError(path, "has no 'data' group", "a robomimic dataset keeps its demos under data/demo_<i>")
     data = f["data"]
     if "env_args" not in data.attrs:
-        raise DatasetError(path, "data has no 'env_args' attribute", "add data.attrs['env_args'] (a JSON string)", key="data.attrs/env_args")
+        raise DatasetError(path, "data has no 'env_args' attribute", "add data.attrs['env_args'] (a JSON string)",
+                           key="data.attrs/env_args")
     try:
         env_args = json.loads(data.attrs["env_args"])
         env_args["env_name"]
@@ -193,15 +194,15 @@ def _validate_demo(g, path, name, require_states, require_model, image_keys, ima
     bad = {k: v for k, v in lengths.items() if v != n}
     if bad:
         key, length = next(iter(bad.items()))
-        raise DatasetError(path, f"has {length} rows but 'actions' has {n}", "every per-step array of a demo must have one row per action",
-                           demo=name, key=key)
+        raise DatasetError(path, f"has {length} rows but 'actions' has {n}",
+                           "every per-step array of a demo must have one row per action", demo=name, key=key)
     if "num_samples" in g.attrs and int(g.attrs["num_samples"]) != n:
         raise DatasetError(path, f"attrs['num_samples'] is {int(g.attrs['num_samples'])} but the demo has {n} steps",
                            "set num_samples to len(actions)", demo=name, key="attrs/num_samples")
     if require_states:
         if "states" not in g:
-            raise DatasetError(path, "has no 'states', which rendering replays", "render only files that store flattened MuJoCo states",
-                               demo=name, key="states")
+            raise DatasetError(path, "has no 'states', which rendering replays",
+                               "render only files that store flattened MuJoCo states", demo=name, key="states")
         if require_model and "model_file" not in g.attrs:
             raise DatasetError(path, "has no attrs['model_file'] (the MJCF XML the states belong to)",
                                "store env.sim.model.get_xml() per demo when collecting", demo=name, key="attrs/model_file")
@@ -222,7 +223,8 @@ def _validate_demo(g, path, name, require_states, require_model, image_keys, ima
                 continue
             full = f"{sub}/{key}"
             if full not in g:
-                raise DatasetError(path, "is missing", f"render frames first: scripts/render_images.py --camera {key.removesuffix('_image')}",
+                raise DatasetError(path, "is missing",
+                                   f"render frames first: scripts/render_images.py --camera {key.removesuffix('_image')}",
                                    demo=name, key=full)
             ds = g[full]
             if ds.dtype != np.uint8 or ds.ndim != 4 or ds.shape[-1] != 3:

@@ -206,7 +206,8 @@ def load_sequences(
         env_args = read_env_args(f)
         names = split_names(f, path, filter_key)
         if not names:
-            raise DatasetError(path, f"filter key '{filter_key}' lists no demos", "choose another --filter-key", key=f"mask/{filter_key}")
+            raise DatasetError(path, f"filter key '{filter_key}' lists no demos", "choose another --filter-key",
+                               key=f"mask/{filter_key}")
         obs_rows, acts, rews, dones, lengths, dims = [], [], [], [], [], None
         for name in names:
             g = f["data"][name]
@@ -217,7 +218,8 @@ def load_sequences(
                 dims = widths
             elif widths != dims:
                 bad = next(k for k, a, b in zip(spec_keys, widths, dims) if a != b)
-                raise DatasetError(path, f"observation width {widths[spec_keys.index(bad)]} differs from earlier demos' {dims[spec_keys.index(bad)]}",
+                raise DatasetError(path, f"observation width {widths[spec_keys.index(bad)]} differs from earlier demos' "
+                                   f"{dims[spec_keys.index(bad)]}",
                                    "every demo must store the same observation shapes", demo=name, key=f"obs/{bad}")
             n = len(g["actions"])
             obs_rows.append(np.concatenate(parts, axis=1))
@@ -316,7 +318,8 @@ class SequenceDataModule(L.LightningDataModule):
         if cfg.obs_mode in IMAGE_MODES:
             render = json.loads(data_attrs["render_spec"]) if "render_spec" in data_attrs else None
             if encoder is not None:
-                camera, image_size, ckpt, sha = encoder.camera, int(encoder.image_size), cfg.landmark_ckpt, file_sha256(cfg.landmark_ckpt)
+                camera, image_size = encoder.camera, int(encoder.image_size)
+                ckpt, sha = cfg.landmark_ckpt, file_sha256(cfg.landmark_ckpt)
             else:  # landmarks stored by the encode step: the encoder's identity and the frames' come from the file
                 ckpt, sha = data_attrs.get("landmark_ckpt"), data_attrs.get("landmark_ckpt_sha256")
                 camera = data_attrs.get("landmark_camera") or (render or {}).get("camera")

@@ -36,13 +36,15 @@ def _encode_dataset(encoder: torch.nn.Module, src: Path, out: Path, progress: bo
         for name in names:
             g = f["data"][name]
             if "obs" not in g or image not in g["obs"]:
-                raise DatasetError(src, f"has no frames of camera '{encoder.camera}', which the landmark checkpoint was trained on",
-                                   f"render them: python scripts/render_images.py --dataset {src} --out F.hdf5 --camera {encoder.camera} --size {encoder.image_size}",
+                raise DatasetError(src, f"has no frames of camera '{encoder.camera}', which the landmark checkpoint was "
+                                   "trained on", f"render them: python scripts/render_images.py --dataset {src} --out F.hdf5 "
+                                   f"--camera {encoder.camera} --size {encoder.image_size}",
                                    demo=name, key=f"obs/{image}")
             shape = g["obs"][image].shape[1:]
             if shape != (encoder.image_size, encoder.image_size, 3):
-                raise DatasetError(src, f"frames are {shape}, the landmark checkpoint expects ({encoder.image_size}, {encoder.image_size}, 3)",
-                                   f"render at --size {encoder.image_size}, or train landmarks at this size", demo=name, key=f"obs/{image}")
+                size = encoder.image_size
+                raise DatasetError(src, f"frames are {shape}, the landmark checkpoint expects ({size}, {size}, 3)",
+                                   f"render at --size {size}, or train landmarks at this size", demo=name, key=f"obs/{image}")
             # The encoder reads float frames as [0, 1]: floats in 0-255 would encode to garbage codes.
             if g["obs"][image].dtype != np.uint8:
                 raise DatasetError(src, f"frames are {g['obs'][image].dtype}, not uint8 (0-255)",

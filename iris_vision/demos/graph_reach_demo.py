@@ -33,7 +33,7 @@ def graph_reach_demo(env: GraphReachEnv, seed: int, max_steps: int = 40000) -> D
     noise = rng.uniform(0.1, 0.4)
     states, actions, obs = [], [], []
     waypoint, magnitude = 1, rng.uniform(0.3, 1.0)
-    for t in range(max_steps):
+    for _ in range(max_steps):
         if np.linalg.norm(path[waypoint] - env.pos) < 0.05 and waypoint < len(path) - 1:
             waypoint += 1
         delta = path[waypoint] - env.pos

@@ -29,7 +29,7 @@ class EvalConfig:
     num_envs: int = _PROTOCOL["num_envs"]  # episodes stepped in lockstep per group
     video: int = _PROTOCOL["video"]  # record the first `video` episodes (MP4 + contact sheet row)
     out: str | None = None  # where videos go (the caller writes metrics.json)
-    fast_render: bool | None = _PROTOCOL["fast_render"]  # None: as the training frames were rendered (the checkpoint's render_spec)
+    fast_render: bool | None = _PROTOCOL["fast_render"]  # None: as the training frames were rendered (their render_spec)
     max_error_mm: float | None = _PROTOCOL["max_error_mm"]
     precision: str = _PROTOCOL["precision"]  # "bf16": the policy acts under bf16 autocast
     obs: str | None = None  # the observation mode the policy must have been trained with; None: whatever its checkpoint says

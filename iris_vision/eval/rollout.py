@@ -57,7 +57,8 @@ def check_obs_mode(spec, expected: str | None, where: str = "the policy") -> str
     landmarks are not an image_proprio policy's 41 inputs, and neither is a low-dim state)."""
     mode = getattr(spec, "mode", "low_dim")  # policy factories (scripted policies) may name keys only
     if mode not in OBS_MODES:
-        raise EvaluationError(f"{where}: observation mode {mode!r} is unknown to this evaluator (it knows {', '.join(OBS_MODES)})")
+        raise EvaluationError(f"{where}: observation mode {mode!r} is unknown to this evaluator "
+                              f"(it knows {', '.join(OBS_MODES)})")
     if expected is not None and expected not in OBS_MODES:
         raise EvaluationError(f"evaluation obs mode {expected!r}: choose one of {', '.join(OBS_MODES)}")
     if expected is not None and mode != expected:

@@ -81,7 +81,8 @@ def dataset_row(dataset: str | os.PathLike, filter_key: str | None) -> str:
         names = read_masks(f)[filter_key] if filter_key not in (None, "all") else demo_names(f)
         lengths = np.array([int(f["data"][n].attrs["num_samples"]) for n in names])
     returns = GAMMA**lengths / (1 - GAMMA)
-    return f"| dataset ({len(lengths)} demos) | 100 | {lengths.mean():.0f} ± {lengths.std():.0f} | {returns.mean():.1f} ± {returns.std():.1f} | – |"
+    return (f"| dataset ({len(lengths)} demos) | 100 | {lengths.mean():.0f} ± {lengths.std():.0f} | "
+            f"{returns.mean():.1f} ± {returns.std():.1f} | – |")
 
 
 def table_one(runs: list[Run], subset: str, algos: list[str]) -> list[str]:
@@ -93,14 +94,16 @@ def table_one(runs: list[Run], subset: str, algos: list[str]) -> list[str]:
         errors = sum(m.get("errors", 0) for m in done)
         lines.append(f"| {algo} | {_mean_std([m['success_rate'] for m in done])} | "
                      f"{_mean_std([m['mean_success_length'] for m in done], '{:.0f}')} | "
-                     f"{_mean_std([m['task_return'] for m in done])} | {len(done)}" + (f" ({errors} episode errors)" if errors else "") + " |")
+                     f"{_mean_std([m['task_return'] for m in done])} | {len(done)}"
+                     + (f" ({errors} episode errors)" if errors else "") + " |")
     return lines
 
 
 def subset_table(runs: list[Run], subsets: list[str], algos: list[str]) -> list[str]:
     lines = ["| model | " + " | ".join(SUBSET_NAMES.get(s, s) for s in subsets) + " |", "|---" * (len(subsets) + 1) + "|"]
     for algo in algos:
-        cells = [_mean_std([r.final["success_rate"] for r in runs if r.subset == s and r.algo == algo and r.final]) for s in subsets]
+        cells = [_mean_std([r.final["success_rate"] for r in runs if r.subset == s and r.algo == algo and r.final])
+                 for s in subsets]
         lines.append(f"| {algo} | " + " | ".join(cells) + " |")
     return lines
 
@@ -117,7 +120,8 @@ def learning_curves(runs: list[Run], subset: str, algos: list[str], out: Path) -
             ax.plot(*zip(*c), color=colour, lw=0.6, alpha=0.35)
         steps = sorted(set(s for c in curves for s, _ in c))
         mean = [np.mean([v for c in curves for s, v in c if s == step]) for step in steps]
-        ax.plot(steps, mean, color=colour, lw=1.8, marker="o", ms=3, label=f"{algo} ({len(curves)} seed{'s' if len(curves) > 1 else ''})")
+        label = f"{algo} ({len(curves)} seed{'s' if len(curves) > 1 else ''})"
+        ax.plot(steps, mean, color=colour, lw=1.8, marker="o", ms=3, label=label)
         drawn = True
     if drawn:
         ax.set_xlabel("gradient steps")

@@ -140,7 +140,8 @@ def run_one(cfg: dict, subset: str | None, algo: str, seed: int, run_dir: Path, 
                      "data.filter_key=" + ("null" if subset in (None, "none", "all") else subset)]
         train_cfg = load_config(algo, cfg["train_config"], overrides)
         resume = (run_dir / "checkpoints" / "last.ckpt").exists()  # train() restarts a start that saved no checkpoint
-        scorer = checkpoint_evaluator(_eval_config(cfg["train_eval"], progress=False, obs=cfg["obs"])) if cfg["eval_every"] else None
+        scorer = (checkpoint_evaluator(_eval_config(cfg["train_eval"], progress=False, obs=cfg["obs"]))
+                  if cfg["eval_every"] else None)
         train(train_cfg, cfg["dataset"], run_dir, obs_mode=cfg["obs"], landmark_ckpt=cfg["landmark_ckpt"], resume=resume,
               evaluate=scorer, progress=progress)
     ckpt = selected_checkpoint(cfg, run_dir)

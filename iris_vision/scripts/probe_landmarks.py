@@ -36,7 +36,8 @@ def main(argv: list[str] | None = None) -> int:
     except (OSError, ValueError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
-    table = f"Probe of {args.ckpt} on {args.dataset} (train: mask/{args.train_key}, scored: mask/{args.valid_key})\n\n" + format_probe(result)
+    table = (f"Probe of {args.ckpt} on {args.dataset} (train: mask/{args.train_key}, scored: mask/{args.valid_key})\n\n"
+             + format_probe(result))
     print(table)
     out = Path(args.out or Path(args.ckpt).with_name("probe.md"))
     out.write_text(table + "\n")

@@ -140,7 +140,8 @@ def _train(cfg: dict, dataset: str | os.PathLike, out: Path, obs_mode: str, land
             model.attach_encoder(ckpt, dm.spec.landmark_sha256)
         elif dm.spec.landmark_sha256 is None:
             raise DatasetError(dataset, f"names landmark checkpoint {ckpt}, which does not exist",
-                               "pass --landmark-ckpt with the encoder the landmarks were made with", key="data.attrs/landmark_ckpt")
+                               "pass --landmark-ckpt with the encoder the landmarks were made with",
+                               key="data.attrs/landmark_ckpt")
     save_yaml(cfg, out / "config.yaml")
 
     callbacks: list[L.Callback] = [
