@@ -60,7 +60,7 @@ def build_policy(ckpt: str | None, landmark_ckpt: str | None, overrides: tuple[s
         return load_policy(ckpt)
     from iris_vision.algos import algo_class
     from iris_vision.algos.config import load_config
-    from iris_vision.data.sequence import ObsSpec
+    from iris_vision.data.observations import ObsSpec
     from iris_vision.envs.robosuite_tasks import make_env_args
     from landmark.encoder import LandmarkEncoder
 

@@ -21,7 +21,7 @@ import numpy as np
 import torch
 
 from iris_common.files import file_sha256
-from iris_vision.data.sequence import LANDMARK_KEY, ObsSpec
+from iris_vision.data.observations import LANDMARK_KEY, ObsSpec
 from landmark.checkpoints import CheckpointError, load_checkpoint
 
 ALGOS: dict[str, type[PolicyModule]] = {}

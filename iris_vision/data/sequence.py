@@ -15,8 +15,8 @@ from __future__ import annotations
 
 import json
 import os
-from collections.abc import Callable, Iterable, Iterator
-from dataclasses import asdict, dataclass, field
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
 
 import h5py
 import lightning as L
@@ -25,7 +25,7 @@ import torch
 from torch.utils.data import DataLoader, IterableDataset
 
 from iris_common.files import file_sha256
-from iris_vision import envs
+from iris_vision.data.observations import IMAGE_MODES, LANDMARK_KEY, ObsSpec, default_obs_keys, mode_keys
 from iris_vision.data.robomimic_hdf5 import (
     DatasetError,
     demo_names,
@@ -35,86 +35,6 @@ from iris_vision.data.robomimic_hdf5 import (
     read_env_args,
     read_masks,
 )
-
-# robomimic's robosuite wrapper stores robosuite's "object-state" as "object" (the same values), so
-# files made by its dataset_states_to_obs.py have that name: robomimic's name -> robosuite's.
-ROBOMIMIC_KEY_ALIASES = {"object": "object-state"}
-LANDMARK_KEY = "landmarks"
-# What a policy observes (`--obs`): low-dim state keys; landmarks of frames only (the paper's
-# setting); or landmarks plus the robot's proprioception.
-OBS_MODES = ("low_dim", "image", "image_proprio")
-IMAGE_MODES = ("image", "image_proprio")  # modes that read frames: live rendering, a landmark encoder
-
-
-def mode_keys(mode: str, env_args: dict) -> list[str] | None:
-    """The observation keys a mode fixes, in the order they are concatenated; None for low_dim (the config's keys).
-    image_proprio adds the environment's proprioception keys (iris_vision.envs) to the landmarks."""
-    if mode not in OBS_MODES:
-        raise ValueError(f"obs mode {mode!r}: choose one of {', '.join(OBS_MODES)}")
-    if mode == "image_proprio" and not envs.proprio_keys(env_args):
-        raise ValueError(f"--obs image_proprio: {env_args.get('env_name')} has no proprioception to observe beside the "
-                         "landmarks; train with --obs image")
-    return {"image": [LANDMARK_KEY], "image_proprio": [LANDMARK_KEY, *envs.proprio_keys(env_args)]}.get(mode)
-
-
-def default_obs_keys(env_args: dict, stored: Iterable[str] = ()) -> list[str]:
-    """The environment's low-dim state keys (iris_vision.envs): the agent's position on Graph Reach; eef pose,
-    gripper and object state on robosuite. With `stored` (a demo's obs keys), a key the file holds under
-    robomimic's name is asked for by that name."""
-    keys, stored = envs.low_dim_keys(env_args), set(stored)
-    for theirs, ours in ROBOMIMIC_KEY_ALIASES.items():
-        if ours not in stored and theirs in stored:
-            keys[keys.index(ours)] = theirs
-    return keys
-
-
-@dataclass
-class ObsSpec:
-    """What the policy observes, as stored in every checkpoint: keys (concatenated in this order),
-    their widths, and for the image modes the landmark encoder and the frames it was fed."""
-
-    mode: str  # one of OBS_MODES
-    keys: list[str]
-    dims: list[int]
-    camera: str | None = None
-    image_size: int | None = None
-    landmark_ckpt: str | None = None
-    landmark_sha256: str | None = None
-    render_spec: dict | None = None  # how the frames were rendered (data.attrs['render_spec']), for live rendering
-
-    @property
-    def dim(self) -> int:
-        return int(sum(self.dims))
-
-    @property
-    def image(self) -> bool:
-        """Observes frames (through the landmark encoder), rendered live at evaluation."""
-        return self.mode in IMAGE_MODES
-
-    def columns(self, key: str) -> slice:
-        """Where `key` sits in the concatenated observation vector."""
-        start = int(sum(self.dims[:self.keys.index(key)]))
-        return slice(start, start + int(self.dims[self.keys.index(key)]))
-
-    def to_dict(self) -> dict:
-        return asdict(self)
-
-    def check_matches(self, other: ObsSpec, where: str | os.PathLike) -> None:
-        """Raise a DatasetError for another observation mode, or naming the first key whose width
-        differs (checkpoint vs data)."""
-        if self.mode != other.mode:
-            raise DatasetError(where, f"observation mode differs: checkpoint was trained with --obs {self.mode}, "
-                               f"this run asks for --obs {other.mode}",
-                               f"resume with --obs {self.mode}, or start a fresh run for --obs {other.mode}")
-        if (self.keys, self.dims) == (other.keys, other.dims):
-            return
-        mine, theirs = dict(zip(self.keys, self.dims)), dict(zip(other.keys, other.dims))
-        for key in dict.fromkeys(self.keys + other.keys):
-            if mine.get(key) != theirs.get(key):
-                raise DatasetError(
-                    where, f"observation width differs: checkpoint has {mine.get(key)}, data has {theirs.get(key)}",
-                    "train on data with the checkpoint's observations (keys and order: "
-                    f"{self.keys}), or start a fresh run instead of resuming", key=f"obs/{key}")
 
 
 @dataclass

@@ -28,7 +28,7 @@ import torch
 
 from iris_vision import envs
 from iris_vision.algos import load_policy
-from iris_vision.data.sequence import IMAGE_MODES, LANDMARK_KEY, OBS_MODES, ROBOMIMIC_KEY_ALIASES
+from iris_vision.data.observations import IMAGE_MODES, LANDMARK_KEY, OBS_MODES, ROBOMIMIC_KEY_ALIASES
 from iris_vision.eval.config import EvalConfig, EvaluationError
 from iris_vision.eval.metrics import EpisodeResult
 from iris_vision.eval.video import annotate, caption, thumbnails, write_mp4

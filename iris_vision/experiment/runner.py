@@ -71,7 +71,7 @@ def check_runs(cfg: dict, path: str | os.PathLike = "experiment") -> None:
     """Refuse an algorithm or observation mode nobody knows now, not when its turn comes in the
     matrix, hours of earlier runs later."""
     from iris_vision.algos import ALGOS
-    from iris_vision.data.sequence import OBS_MODES
+    from iris_vision.data.observations import OBS_MODES
 
     algos = cfg["algos"]
     if not isinstance(algos, list):  # `algos: iris` would run one algorithm per letter

@@ -27,6 +27,7 @@ import sys
 from dataclasses import asdict
 from pathlib import Path
 
+from iris_vision.data.observations import OBS_MODES
 from iris_vision.interrupts import exits_on_signals
 
 
@@ -46,7 +47,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override a setting, e.g. --set num_envs=5 (repeatable)")
     p.add_argument("--backend", choices=["auto", "egl", "osmesa"])
-    p.add_argument("--obs", choices=["low_dim", "image", "image_proprio"],
+    p.add_argument("--obs", choices=OBS_MODES,
                    help="the observation mode the checkpoints must have been trained with (default: each one's own)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     args = p.parse_args(argv)

@@ -27,10 +27,10 @@ import os
 import sys
 from pathlib import Path
 
+from iris_vision.data.observations import OBS_MODES  # light: --help imports no torch
 from iris_vision.interrupts import exits_on_signals
 
 ALGOS = ["iris", "iris_no_q", "iris_no_goal_vae", "bc", "bc_rnn", "bcq"]
-OBS_MODES = ["low_dim", "image", "image_proprio"]  # iris_vision.data.sequence.OBS_MODES, without importing torch for --help
 
 
 @exits_on_signals("the last step is saved in OUT/checkpoints/last.ckpt when training had begun; rerun with --resume to continue")

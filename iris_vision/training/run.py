@@ -27,8 +27,9 @@ from iris_vision import interrupts
 from iris_vision.algos import PolicyModule, algo_class
 from iris_vision.algos.base import check_encoder_blob
 from iris_vision.data.checks import check_action_width, check_frames_upright
+from iris_vision.data.observations import IMAGE_MODES, ObsSpec
 from iris_vision.data.robomimic_hdf5 import DatasetError, open_dataset
-from iris_vision.data.sequence import IMAGE_MODES, DataConfig, ObsSpec, SequenceDataModule
+from iris_vision.data.sequence import DataConfig, SequenceDataModule
 from iris_vision.training.callbacks import AtomicCheckpointIO, EvalCallback, Evaluate, SaveOnInterrupt
 from landmark.checkpoints import CheckpointError, load_checkpoint
 from landmark.progress import lightning_progress
