@@ -40,6 +40,7 @@ def test_overfits_and_round_trips(algo, lines, tmp_path):
         goal = logged(out, "goal_loss")
         assert goal[-1] < goal[0], goal
 
+    assert "optimizer_states" not in torch.load(out / "policy.ckpt", weights_only=True)  # a policy, not a resume point
     policy = load_policy(out / "policy.ckpt")
     assert policy.algo_name == algo and torch.equal(policy.obs_mean, model.obs_mean)
     obs = {"agent_pos": np.array([[3.0, 3.0], [110.0, 110.0]])}

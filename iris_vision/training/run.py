@@ -171,7 +171,8 @@ def _train(cfg: dict, dataset: str | os.PathLike, out: Path, obs_mode: str, land
         with interrupts.deferred():
             # Lightning reads last.ckpt through AtomicCheckpointIO, weights-only whatever this says; said anyway.
             trainer.fit(model, datamodule=dm, ckpt_path=str(last) if resume else None, weights_only=True)
-            trainer.save_checkpoint(out / "policy.ckpt")
+            # weights only: acting needs no optimizer state (resuming uses last.ckpt), and it halves the file
+            trainer.save_checkpoint(out / "policy.ckpt", weights_only=True)
     except SIGTERMException:  # Lightning's own stop on SIGTERM (SaveOnInterrupt saved last.ckpt): say interrupted
         raise interrupts.Interrupted(signal.SIGTERM) from None
     return model
