@@ -1,4 +1,5 @@
-"""The shipped landmark encoders under results/landmarks/: they load weights-only and read live frames of their camera."""
+"""What results/ ships: the landmark encoders load weights-only and read live frames of their camera; the
+Lift policy acts in the simulator from live-rendered frames and lifts the cube."""
 
 import numpy as np
 import pytest
@@ -6,9 +7,11 @@ import torch
 from conftest import ROOT
 
 from iris_vision.envs.robosuite_env import RobosuiteEnv, make_env_args
+from iris_vision.eval.evaluate import EvalConfig, evaluate
 from iris_vision.render.renderer import RenderSpec
 from landmark import LandmarkEncoder
 
+POLICY = ROOT / "results" / "policies" / "lift_image_proprio_iris.ckpt"
 SHIPPED = {"lift": ROOT / "results" / "landmarks" / "lift.ckpt", "can": ROOT / "results" / "landmarks" / "can.ckpt"}
 
 
@@ -27,3 +30,10 @@ def test_shipped_encoder_reads_live_frames_of_its_camera(task):
         codes = encoder(torch.from_numpy(np.stack([still, moved]))).cpu().numpy()
     assert codes.shape == (2, 32) and np.isfinite(codes).all() and np.abs(codes).max() <= 1
     assert np.abs(codes[1] - codes[0]).max() > 2 / 128  # some landmark moved by more than a pixel
+
+
+def test_shipped_lift_policy_lifts_the_cube_from_live_frames():
+    # Test instance 1000 (docs/results.md, Table I): 84 steps in this setting; 150 leaves room, 500 is the protocol's
+    cfg = EvalConfig(episodes=1, seed=1000, horizon=150, workers=0, num_envs=1, obs="image_proprio", progress=False)
+    ev = evaluate(str(POLICY), cfg)
+    assert ev.episodes[0].error is None and ev.episodes[0].success
