@@ -1,27 +1,35 @@
 #!/usr/bin/env bash
 # The main job, from a fresh clone: set up, then the whole pipeline on a small Lift default:
-# collect -> render -> pretrain landmarks -> probe -> encode -> train IRIS on landmarks ->
-# evaluate with live rendering -> report. Outputs go to runs/quickstart/ (override: OUT=dir ./run.sh).
+# collect -> render -> probe the landmark encoder -> encode -> train IRIS on landmarks + proprioception ->
+# evaluate with live rendering -> report. The recipe of docs/results.md's Table I rows, smaller (fewer
+# demos and steps). Outputs go to runs/quickstart/ (override: OUT=dir ./run.sh).
+# ENCODER=train pretrains the landmark encoder here (LANDMARK_STEPS steps, CAMERA) instead of using the
+# shipped one (results/landmarks/lift.ckpt, 2000 steps on 137 demos). OBS=image: landmarks only.
 # Rerun after an interruption: every step resumes or skips what is done.
 set -euo pipefail
 cd "$(dirname "$0")"
 ./setup.sh
 OUT=${OUT:-runs/quickstart}
-DEMOS=${DEMOS:-20}
+DEMOS=${DEMOS:-60}
+ENCODER=${ENCODER:-results/landmarks/lift.ckpt}
 LANDMARK_STEPS=${LANDMARK_STEPS:-300}
-CAMERA=${CAMERA:-frontview_framed}   # or robosuite's frontview
+CAMERA=${CAMERA:-frontview_framed}   # with ENCODER=train; a given encoder renders its own camera
+OBS=${OBS:-image_proprio}
 mkdir -p "$OUT"
 PY=.venv/bin/python
 [ -f "$OUT/demos.hdf5" ] || $PY scripts/collect_demos.py --task lift --num-demos "$DEMOS" --out "$OUT/demos.hdf5"
 $PY scripts/dataset_info.py --dataset "$OUT/demos.hdf5"
-[ -f "$OUT/frames.hdf5" ] || $PY scripts/render_images.py --dataset "$OUT/demos.hdf5" --out "$OUT/frames.hdf5" --camera "$CAMERA"
-$PY scripts/contact_sheet.py --dataset "$OUT/frames.hdf5" --out "$OUT/frames.png" --camera "$CAMERA"
-[ -f "$OUT/landmarks/landmarks.ckpt" ] ||
-    $PY scripts/pretrain_landmarks.py --dataset "$OUT/frames.hdf5" --out "$OUT/landmarks" --max-steps "$LANDMARK_STEPS"
-$PY scripts/probe_landmarks.py --ckpt "$OUT/landmarks/landmarks.ckpt" --dataset "$OUT/frames.hdf5"
-[ -f "$OUT/encoded.hdf5" ] ||
-    $PY scripts/encode_landmarks.py --ckpt "$OUT/landmarks/landmarks.ckpt" --dataset "$OUT/frames.hdf5" --out "$OUT/encoded.hdf5"
+if [ "$ENCODER" = train ]; then
+    [ -f "$OUT/frames.hdf5" ] || $PY scripts/render_images.py --dataset "$OUT/demos.hdf5" --out "$OUT/frames.hdf5" --camera "$CAMERA"
+    ENCODER=$OUT/landmarks/landmarks.ckpt
+    [ -f "$ENCODER" ] || $PY scripts/pretrain_landmarks.py --dataset "$OUT/frames.hdf5" --out "$OUT/landmarks" --max-steps "$LANDMARK_STEPS"
+else
+    [ -f "$OUT/frames.hdf5" ] || $PY scripts/render_images.py --dataset "$OUT/demos.hdf5" --out "$OUT/frames.hdf5" --landmark-ckpt "$ENCODER"
+fi
+$PY scripts/contact_sheet.py --dataset "$OUT/frames.hdf5" --out "$OUT/frames.png"
+$PY scripts/probe_landmarks.py --ckpt "$ENCODER" --dataset "$OUT/frames.hdf5" --out "$OUT/probe.md"
+[ -f "$OUT/encoded.hdf5" ] || $PY scripts/encode_landmarks.py --ckpt "$ENCODER" --dataset "$OUT/frames.hdf5" --out "$OUT/encoded.hdf5"
 $PY scripts/run_experiment.py --config configs/experiments/quickstart.yaml --out "$OUT/experiment" \
-    --set "dataset=$OUT/encoded.hdf5" --set "landmark_ckpt=$OUT/landmarks/landmarks.ckpt"
-echo "done. Look at: $OUT/landmarks/landmarks.png (landmarks), $OUT/landmarks/probe.md (probe)," \
-     "$OUT/experiment/report.md (Table I), $OUT/experiment/train/iris/seed_0/final/videos/ (rollouts)"
+    --set "dataset=$OUT/encoded.hdf5" --set "landmark_ckpt=$ENCODER" --set "obs=$OBS"
+echo "done. Look at: $OUT/frames.png (frames), $OUT/probe.md (what the landmarks place)," \
+     "$OUT/experiment/report.md (the table), $OUT/experiment/train/iris/seed_0/final/ (contact sheet with landmarks, rollout videos)"

@@ -1,7 +1,7 @@
 #!/usr/bin/env python
 """Write a PNG of a rendered dataset's frames: one row per demo, frames evenly spaced in time.
 
-    python scripts/contact_sheet.py --dataset frames.hdf5 --out frames.png [--camera frontview]
+    python scripts/contact_sheet.py --dataset frames.hdf5 --out frames.png [--camera NAME]
 """
 
 from __future__ import annotations
@@ -14,18 +14,19 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--dataset", required=True)
     p.add_argument("--out", required=True)
-    p.add_argument("--camera", default="frontview")
+    p.add_argument("--camera", default=None, help="default: the dataset's one camera")
     p.add_argument("--demos", type=int, default=4)
     p.add_argument("--per-demo", type=int, default=6)
     args = p.parse_args(argv)
 
     from iris_vision.data.robomimic_hdf5 import DatasetError, open_dataset
     from iris_vision.viz.contact_sheet import contact_sheet, write_png
+    from landmark.frames import FrameDataError, only_camera
 
-    key = f"{args.camera}_image"
     try:
+        key = f"{args.camera or only_camera(args.dataset)}_image"
         open_dataset(args.dataset, image_keys=[key]).close()
-    except DatasetError as e:
+    except (DatasetError, FrameDataError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
     write_png(contact_sheet(args.dataset, key, args.demos, args.per_demo), args.out)

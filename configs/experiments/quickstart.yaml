@@ -1,14 +1,15 @@
-# The README's main command (./run.sh): IRIS from landmarks on a small Lift set, one seed, on a 2-core CPU.
-# run.sh fills in dataset and landmark_ckpt (--set dataset=... --set landmark_ckpt=...).
+# The README's main command (./run.sh): IRIS from landmarks + proprioception on a small Lift set, one
+# seed, on a 2-core CPU: lift_small's networks and recipe (docs/results.md, Table I), fewer demos and steps.
+# run.sh fills in dataset, landmark_ckpt and obs (--set dataset=... --set landmark_ckpt=... --set obs=...).
 name: quickstart
 dataset: runs/quickstart/encoded.hdf5
-obs: image
-landmark_ckpt: runs/quickstart/landmarks/landmarks.ckpt
+obs: image_proprio
+landmark_ckpt: results/landmarks/lift.ckpt
 algos: [iris]
 seeds: [0]
 subsets: [train]
 train_config: [configs/experiments/lift_small_train.yaml]   # networks sized for a 2-core CPU (re-planning ~10x cheaper)
-train_overrides: [train.max_steps=3000, train.ckpt_every=1000]
+train_overrides: [train.max_steps=4000, train.ckpt_every=1000]
 eval_every: 0
 select: final                         # the last checkpoint is tested (best needs eval_every > 0)
 train_eval: {}
