@@ -137,9 +137,8 @@ def converted(collected, mujoco_py_stub):
 
 
 def test_a_robomimic_converted_file_trains_and_evaluates_with_the_default_keys(converted, tmp_path):
-    import evaluate as evaluate_script
-
     from iris_vision.algos import load_policy
+    from iris_vision.scripts import evaluate as evaluate_script
     from iris_vision.scripts import train_iris
 
     path, _ = converted

@@ -9,6 +9,7 @@ from dataclasses import asdict, dataclass
 
 from iris_common.hdf5 import DatasetError
 from iris_vision import envs
+from iris_vision.envs import robosuite_tasks
 
 # robomimic's robosuite wrapper stores robosuite's "object-state" as "object" (the same values), so
 # files made by its dataset_states_to_obs.py have that name: robomimic's name -> robosuite's.
@@ -20,15 +21,13 @@ OBS_MODES = ("low_dim", "image", "image_proprio")
 IMAGE_MODES = ("image", "image_proprio")  # modes that read frames: live rendering, a landmark encoder
 
 
-def mode_keys(mode: str, env_args: dict) -> list[str] | None:
+def mode_keys(mode: str) -> list[str] | None:
     """The observation keys a mode fixes, in the order they are concatenated; None for low_dim (the config's keys).
-    image_proprio adds the environment's proprioception keys (iris_vision.envs) to the landmarks."""
+    image_proprio adds the robot's proprioception keys (robosuite_tasks.PROPRIO_KEYS) to the landmarks, in any
+    environment: a file without them is refused by name when read."""
     if mode not in OBS_MODES:
         raise ValueError(f"obs mode {mode!r}: choose one of {', '.join(OBS_MODES)}")
-    if mode == "image_proprio" and not envs.proprio_keys(env_args):
-        raise ValueError(f"--obs image_proprio: {env_args.get('env_name')} has no proprioception to observe beside the "
-                         "landmarks; train with --obs image")
-    return {"image": [LANDMARK_KEY], "image_proprio": [LANDMARK_KEY, *envs.proprio_keys(env_args)]}.get(mode)
+    return {"image": [LANDMARK_KEY], "image_proprio": [LANDMARK_KEY, *robosuite_tasks.PROPRIO_KEYS]}.get(mode)
 
 
 def default_obs_keys(env_args: dict, stored: Iterable[str] = ()) -> list[str]:

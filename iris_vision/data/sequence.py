@@ -35,6 +35,7 @@ from iris_vision.data.robomimic_hdf5 import (
     read_env_args,
     read_masks,
 )
+from iris_vision.envs.robosuite_tasks import PROPRIO_KEYS
 
 
 @dataclass
@@ -85,7 +86,7 @@ def _read_obs(g: h5py.Group, path, name: str, key: str, mode: str = "low_dim") -
         if key == LANDMARK_KEY:
             fix = "encode the frames first (obs/landmarks) or pass --landmark-ckpt"
         elif mode == "image_proprio":
-            fix = ("--obs image_proprio needs the robot's proprioception beside the frames: render "
+            fix = (f"--obs image_proprio needs the robot's proprioception {list(PROPRIO_KEYS)} beside the frames: render "
                    "from a file that stores them (scripts/render_images.py keeps every obs key), or train with --obs image")
         else:
             fix = "choose keys the file has with --set data.obs_keys=[...]"
@@ -234,7 +235,7 @@ class SequenceDataModule(L.LightningDataModule):
             first = f["data"][demo_names(f)[0]]
             stored_keys = list(first["obs"].keys()) if "obs" in first else []
         camera = image_size = ckpt = sha = render = None
-        keys = mode_keys(cfg.obs_mode, env_args)  # raises for an unknown mode
+        keys = mode_keys(cfg.obs_mode)  # raises for an unknown mode
         if cfg.obs_mode in IMAGE_MODES:
             render = json.loads(data_attrs["render_spec"]) if "render_spec" in data_attrs else None
             if encoder is not None:

@@ -2,8 +2,9 @@
 
 As robomimic's env_utils does, `env_args["type"]` picks the environment: robomimic's robosuite
 type, or this project's Graph Reach. Each environment's module owns its observation keys:
-LOW_DIM_KEYS (a low-dim policy's default inputs), PROPRIO_KEYS (the robot's own state, beside the
-landmarks under --obs image_proprio) and TRACE_KEY (the position kept per step for path plots).
+LOW_DIM_KEYS (a low-dim policy's default inputs) and TRACE_KEY (the position kept per step for path
+plots); the robot's proprioception beside the landmarks (--obs image_proprio) is robosuite_tasks'
+PROPRIO_KEYS.
 Importing this package loads neither robosuite nor mujoco.
 """
 
@@ -29,10 +30,6 @@ def is_graph_reach(env_args: dict) -> bool:
 
 def low_dim_keys(env_args: dict) -> list[str]:
     return list(task_module(env_args).LOW_DIM_KEYS)
-
-
-def proprio_keys(env_args: dict) -> list[str]:
-    return list(task_module(env_args).PROPRIO_KEYS)
 
 
 def trace_key(env_args: dict) -> str:

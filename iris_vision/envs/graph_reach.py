@@ -18,7 +18,6 @@ GOAL_RADIUS = 0.1
 ENV_NAME = "GraphReach"
 ENV_TYPE = 100  # not a robomimic type: this project's own environment
 LOW_DIM_KEYS = ("agent_pos",)
-PROPRIO_KEYS = ()  # a point agent: its position is all its state, so there is nothing beside the landmarks
 TRACE_KEY = "agent_pos"
 
 
