@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+from collections.abc import Sequence
 from pathlib import Path
 
 import lightning as L
@@ -67,8 +68,12 @@ def check_resume_matches(saved: dict, now: dict, last: Path, config: Path) -> No
                               f"rerun with --config {config} to resume it, or pass a new --out")
 
 
-def pretrain(cfg: dict, dataset: str | os.PathLike, out: str | os.PathLike, progress: bool = True) -> Path:
-    """Train (resuming from OUT/checkpoints/last.ckpt when present) and write OUT/landmarks.ckpt."""
+def pretrain(cfg: dict, dataset: str | os.PathLike, out: str | os.PathLike, progress: bool = True,
+             callbacks: Sequence[L.Callback] = ()) -> Path:
+    """Train (resuming from OUT/checkpoints/last.ckpt when present) and write OUT/landmarks.ckpt.
+
+    `callbacks` go before the run's own: e.g. the caller's stop at a step boundary on SIGINT/SIGTERM,
+    which saves OUT/checkpoints/last.ckpt first (scripts/pretrain_landmarks.py)."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     last = out / "checkpoints" / "last.ckpt"
@@ -85,7 +90,8 @@ def pretrain(cfg: dict, dataset: str | os.PathLike, out: str | os.PathLike, prog
     trainer = L.Trainer(
         max_steps=t["max_steps"], accelerator=t["accelerator"], devices=1, precision=t["precision"],
         gradient_clip_val=t["gradient_clip_val"], val_check_interval=t["val_every_steps"], check_val_every_n_epoch=None,
-        num_sanity_val_steps=0, logger=loggers, callbacks=[checkpoints, LandmarkPictures(out), *lightning_progress(progress)],
+        num_sanity_val_steps=0, logger=loggers,
+        callbacks=[*callbacks, checkpoints, LandmarkPictures(out), *lightning_progress(progress)],
         enable_progress_bar=progress, log_every_n_steps=min(50, t["val_every_steps"]), default_root_dir=out,
         enable_model_summary=progress, plugins=[WeightsOnlyCheckpointIO("landmark resume checkpoint")],
     )

@@ -7,18 +7,23 @@
 Writes DIR/landmarks.ckpt (final), DIR/checkpoints/ (every trainer.checkpoint_every_steps, and
 last.ckpt), DIR/config.yaml (the config as run), DIR/logs/version_<i>/metrics.csv (one version per (re)start), DIR/tensorboard/, and
 pictures: DIR/pictures/step_<N>.png at each validation and DIR/landmarks.png at the end. Rerun the
-same command after an interruption to resume from DIR/checkpoints/last.ckpt.
+same command after an interruption to resume from DIR/checkpoints/last.ckpt. SIGINT/SIGTERM stop at
+the next step boundary, save last.ckpt there and exit 130/143; finished checkpoints stay.
 """
 
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
 from pathlib import Path
+
+from iris_vision.interrupts import exits_on_signals
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
+@exits_on_signals("finished checkpoints stay in OUT/checkpoints; rerun the same command to resume from last.ckpt")
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--dataset", required=True, help="robomimic-layout HDF5 with obs/<camera>_image")
@@ -37,11 +42,15 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {bad}", file=sys.stderr)
         return 2
 
-    # iris_vision for what landmark/ must not know (robots, renders): the output's lock, and the
-    # frames' orientation against a render of the dataset's own first state.
+    # iris_vision for what landmark/ must not know (robots, renders): the output's lock, the frames'
+    # orientation against a render of the dataset's own first state, and how a signal ends a script.
+    from lightning.pytorch.utilities.exceptions import SIGTERMException
+
+    from iris_vision import interrupts
     from iris_vision.data.files import check_new_output, output_lock
     from iris_vision.data.robomimic_hdf5 import DatasetError
     from iris_vision.envs.checks import check_frames_upright
+    from iris_vision.training.callbacks import SaveOnInterrupt
     from landmark.checkpoints import CheckpointError
     from landmark.config import apply_overrides, load_config
     from landmark.frames import FrameDataError, only_camera
@@ -58,7 +67,13 @@ def main(argv: list[str] | None = None) -> int:
         check_new_output(out, inputs=[args.dataset], directory=True)
         with output_lock(out):
             check_frames_upright(args.dataset, cfg["data"]["camera"] or only_camera(args.dataset))
-            final = pretrain(cfg, args.dataset, out, progress=not args.quiet)
+            # SIGINT/SIGTERM wait for the end of the step (a checkpoint saved mid-step would hold half an
+            # update): SaveOnInterrupt saves last.ckpt there and raises Interrupted; the rerun resumes it.
+            with interrupts.deferred():
+                final = pretrain(cfg, args.dataset, out, progress=not args.quiet,
+                                 callbacks=[SaveOnInterrupt(out / "checkpoints" / "last.ckpt")])
+    except SIGTERMException:  # Lightning's own stop on SIGTERM (SaveOnInterrupt saved last.ckpt): say interrupted
+        raise interrupts.Interrupted(signal.SIGTERM) from None
     # CheckpointError: an unreadable checkpoints/last.ckpt, or a resume with another dataset or config
     except (DatasetError, FrameDataError, CheckpointError) as e:
         print(f"error: {e}", file=sys.stderr)

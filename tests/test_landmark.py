@@ -235,3 +235,44 @@ def test_camera_null_takes_the_one_camera_the_dataset_has(rendered_lift_file, tm
         dst["data/demo_0/obs/agentview_image"] = src["data/demo_0/obs/frontview_image"][()]
     with pytest.raises(FrameDataError, match="2 cameras"):
         only_camera(two)
+
+
+@pytest.mark.parametrize("signum", ["SIGINT", "SIGTERM"])
+def test_a_signal_stops_pretraining_at_a_step_its_rerun_resumes(tmp_path, signum):
+    """SIGINT (Ctrl-C) or SIGTERM mid-pretraining: exit 130/143 with one line, last.ckpt saved at the step
+    reached, finished checkpoints kept, no lock or half-written file; the same command resumes from it."""
+    import signal
+    import subprocess
+    import sys
+
+    from conftest import wait_for
+    from iris_helpers import write_lines
+
+    rng = np.random.default_rng(0)
+    frames = write_lines(tmp_path / "frames.hdf5", lengths=(12, 10),
+                         extra_obs={"frontview_image": lambda n: rng.integers(0, 256, (n, 32, 32, 3), dtype=np.uint8)})
+    out = tmp_path / "landmarks"
+    sets = ["data.image_size=32", "data.batch_size=4", "data.valid_frames=4", "data.gap=[1,3]", "model.width=8",
+            "model.num_landmarks=4", "trainer.val_every_steps=1000000", "trainer.checkpoint_every_steps=2",
+            "trainer.accelerator=cpu", "trainer.precision=32-true", "trainer.channels_last=false"]
+    argv = ["--dataset", str(frames), "--out", str(out), "--quiet", *[a for s in sets for a in ("--set", s)]]
+    proc = subprocess.Popen([sys.executable, str(ROOT / "scripts" / "pretrain_landmarks.py"), *argv, "--max-steps", "1000000"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        wait_for(lambda: (out / "checkpoints" / "step_000002.ckpt").exists(), 300, "the first checkpoint", proc)
+        proc.send_signal(getattr(signal, signum))
+        _, err = proc.communicate(timeout=120)
+    finally:
+        proc.kill()
+    assert proc.returncode == 128 + getattr(signal, signum), err
+    assert f"interrupted by {signum}" in err and "Traceback" not in err, err
+    step = torch.load(out / "checkpoints" / "last.ckpt", weights_only=True)["global_step"]
+    assert 2 <= step < 1_000_000 and not (out / "landmarks.ckpt").exists()
+    assert torch.load(out / "checkpoints" / "step_000002.ckpt", weights_only=True)["global_step"] == 2
+    assert not (tmp_path / "landmarks.lock").exists()
+    assert not [p for p in out.rglob("*") if p.name.endswith((".tmp", ".partial"))]
+    import pretrain_landmarks
+
+    assert pretrain_landmarks.main([*argv, "--max-steps", str(step + 2)]) == 0
+    assert torch.load(out / "landmarks.ckpt", weights_only=True)["global_step"] == step + 2
+    assert (out / "logs" / "version_1").exists()  # a second start of the same run, not a fresh one
