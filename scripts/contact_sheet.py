@@ -19,16 +19,22 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--per-demo", type=int, default=6)
     args = p.parse_args(argv)
 
+    from iris_vision.data.files import atomic_output, check_new_output, output_lock
     from iris_vision.data.robomimic_hdf5 import DatasetError, open_dataset
     from iris_vision.viz.contact_sheet import contact_sheet, write_png
 
     key = f"{args.camera}_image"
     try:
-        open_dataset(args.dataset, image_keys=[key]).close()
+        # As every output: never over an existing file, a directory or the input; complete or absent.
+        check_new_output(args.out, inputs=[args.dataset])
+        with output_lock(args.out):
+            open_dataset(args.dataset, image_keys=[key]).close()
+            sheet = contact_sheet(args.dataset, key, args.demos, args.per_demo)  # a damaged frame: DatasetError naming it
+            with atomic_output(args.out) as tmp:
+                write_png(sheet, tmp)
     except DatasetError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
-    write_png(contact_sheet(args.dataset, key, args.demos, args.per_demo), args.out)
     print(f"wrote {args.out}")
     return 0
 

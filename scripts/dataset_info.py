@@ -21,6 +21,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out-dir", default=None, help="where the PNGs go (default: beside the dataset)")
     args = p.parse_args(argv)
 
+    from iris_vision.data.files import atomic_output, check_new_output
     from iris_vision.data.info import dataset_info
     from iris_vision.data.robomimic_hdf5 import DatasetError, open_dataset
     from iris_vision.envs.graph_reach import ENV_NAME
@@ -28,20 +29,23 @@ def main(argv: list[str] | None = None) -> int:
 
     path = Path(args.dataset)
     out_dir = Path(args.out_dir) if args.out_dir else path.parent
-    out_dir.mkdir(parents=True, exist_ok=True)
     try:
-        f = open_dataset(path)
+        # The pictures are redrawn from the dataset each time (as make_report's), each complete or absent;
+        # --out-dir must be a directory, and a disk that refuses them is one line.
+        check_new_output(out_dir, inputs=[path], directory=True)
+        with open_dataset(path) as f:
+            info = dataset_info(f)
+            print("\n".join(info.lines()))
+            pictures = [out_dir / f"{path.stem}_lengths.png"]
+            with atomic_output(pictures[0]) as tmp:
+                length_histogram(info.lengths, f"{path.name}: {len(info.lengths)} demos", tmp)
+            if info.env_name == ENV_NAME:
+                pictures.append(out_dir / f"{path.stem}_paths.png")
+                with atomic_output(pictures[-1]) as tmp:
+                    graph_reach_paths(f, tmp)
     except DatasetError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
-    with f:
-        info = dataset_info(f)
-        print("\n".join(info.lines()))
-        pictures = [out_dir / f"{path.stem}_lengths.png"]
-        length_histogram(info.lengths, f"{path.name}: {len(info.lengths)} demos", pictures[0])
-        if info.env_name == ENV_NAME:
-            pictures.append(out_dir / f"{path.stem}_paths.png")
-            graph_reach_paths(f, pictures[-1])
     print("wrote " + ", ".join(str(p) for p in pictures))
     return 0
 

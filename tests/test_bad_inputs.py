@@ -15,6 +15,8 @@ from collections.abc import Callable
 from pathlib import Path
 
 import collect_demos
+import contact_sheet
+import dataset_info
 import encode_landmarks
 import h5py
 
@@ -23,6 +25,7 @@ import h5py
 import lightning  # noqa: F401
 import numpy as np
 import pretrain_landmarks
+import probe_landmarks
 import pytest
 import render_images
 import run_experiment
@@ -214,6 +217,71 @@ def test_frames_upside_down_or_float_are_refused_by_pretraining_and_encoding(ren
 
     with pytest.raises(ValueError, match="float frames with values up to 2"):
         LandmarkEncoder.load(encoder_ckpt)(torch.full((1, 128, 128, 3), 200.0))
+
+
+# --- a damaged chunk ---------------------------------------------------------------------------------
+def damage_chunk(path: Path, key: str, frame: int = 0) -> Path:
+    """Overwrite the middle of the compressed chunk holding row `frame` of `key` with zeros, as a bad
+    disk or an interrupted copy would: the file opens, and only reading that chunk fails."""
+    with h5py.File(path, "r") as f:
+        chunk = f[key].id.get_chunk_info_by_coord((frame,) + (0,) * (f[key].ndim - 1))
+    with open(path, "r+b") as fh:
+        fh.seek(chunk.byte_offset + chunk.size // 2)
+        fh.write(bytes(64))
+    return path
+
+
+def compressed(f: h5py.File, key: str) -> None:
+    """Store `key` chunked and gzip'd (as robomimic's --compress does), so that it has chunks to damage."""
+    value = f[key][()]
+    del f[key]
+    f.create_dataset(key, data=value, chunks=(1, *value.shape[1:]), compression="gzip")
+
+
+def test_a_damaged_chunk_is_named_by_every_tool_that_reads_it(rendered_lift_file, encoder_ckpt, lines, tmp_path, capsys):
+    """Frames: every tool that reads them (or, rendering, copies them on) names file, demo and key, and
+    says the file is damaged; the first frame (the orientation check's) and a later one alike."""
+    for demo, frame in (("demo_0", 0), ("demo_1", 5)):
+        key = f"data/{demo}/obs/frontview_image"
+        bad = damage_chunk(Path(shutil.copy(rendered_lift_file, tmp_path / f"bad_{demo}.hdf5")), key, frame)
+        expected = f"error: {bad}: {demo}: 'obs/frontview_image': cannot be read ("
+        fix = "; fix: the file is damaged: re-render it (scripts/render_images.py), or copy it again"
+        tiny = flags([*LANDMARK_TINY, "data.image_size=128"])
+        runs = {
+            "pretrain": (pretrain_landmarks.main, ["--dataset", str(bad), "--out", str(tmp_path / f"l_{demo}"), "--quiet", *tiny],
+                         tmp_path / f"l_{demo}" / "landmarks.ckpt"),
+            "encode": (encode_landmarks.main, ["--ckpt", str(encoder_ckpt), "--dataset", str(bad), "--out",
+                                               str(tmp_path / f"e_{demo}.hdf5"), "--device", "cpu", "--quiet"],
+                       tmp_path / f"e_{demo}.hdf5"),
+            "probe": (probe_landmarks.main, ["--ckpt", str(encoder_ckpt), "--dataset", str(bad), "--out",
+                                             str(tmp_path / f"p_{demo}.md"), "--quiet"], tmp_path / f"p_{demo}.md"),
+            "train": (train_iris.main, ["--obs", "image", "--landmark-ckpt", str(encoder_ckpt), "--dataset", str(bad),
+                                        "--filter-key", "none", "--out", str(tmp_path / f"t_{demo}"), *TRAIN_TINY],
+                      tmp_path / f"t_{demo}" / "policy.ckpt"),
+            # Another camera's frames: the damaged ones would be copied into the output as they are.
+            "render": (render_images.main, ["--dataset", str(bad), "--out", str(tmp_path / f"r_{demo}.hdf5"), "--camera",
+                                            "agentview", "--size", "32", "--workers", "1", "--quiet"], tmp_path / f"r_{demo}.hdf5"),
+        }
+        if frame == 0:  # the sheet shows first, middle and last frames
+            runs["contact sheet"] = (contact_sheet.main, ["--dataset", str(bad), "--out", str(tmp_path / "sheet.png")],
+                                     tmp_path / "sheet.png")
+        for tool, (main, argv, final) in runs.items():
+            line = refused(main, argv, capsys, [bad, encoder_ckpt], final)
+            assert line.startswith(expected) and line.endswith(fix), (tool, line)
+
+    # Any other array, where a file stores it compressed: named by the checks every tool's reader runs.
+    bad = edited(lines, tmp_path / "lowdim.hdf5", lambda f: compressed(f, "data/demo_1/obs/agent_pos"))
+    damage_chunk(bad, "data/demo_1/obs/agent_pos", 3)
+    expected = f"error: {bad}: demo_1: 'obs/agent_pos': cannot be read ("
+    fix = "; fix: the file is damaged: re-create it, or copy it again"
+    for tool, (main, argv, final) in {
+        "train": (train_iris.main, ["--dataset", str(bad), "--out", str(tmp_path / "t_lowdim"), *TRAIN_TINY],
+                  tmp_path / "t_lowdim" / "policy.ckpt"),
+        "info": (dataset_info.main, ["--dataset", str(bad), "--out-dir", str(tmp_path / "info")],
+                 tmp_path / "info" / "lowdim_lengths.png"),
+    }.items():
+        line = refused(main, argv, capsys, [bad], final)
+        assert line.startswith(expected) and line.endswith(fix), (tool, line)
 
 
 # --- outputs: never overwritten, never shared, never left half-written -------------------------------

@@ -11,7 +11,7 @@ import numpy as np
 import torch
 
 from iris_vision.data.files import atomic_output, check_new_output, output_lock
-from iris_vision.data.robomimic_hdf5 import DatasetError, demo_names, open_dataset
+from iris_vision.data.robomimic_hdf5 import DatasetError, check_readable, demo_names, open_dataset, read
 from iris_vision.envs.checks import check_frames_upright
 from landmark.progress import progress_bar
 
@@ -49,6 +49,8 @@ def _encode_dataset(encoder: torch.nn.Module, src: Path, out: Path, progress: bo
                                    "store frames as uint8, as scripts/render_images.py writes them",
                                    demo=name, key=f"obs/{image}")
         steps = sum(len(f["data"][name]["obs"][image]) for name in names)
+        # The output is a copy of every array of SRC: a damaged chunk is named here, in SRC, not copied on.
+        check_readable(f, names)
     check_frames_upright(src, encoder.camera)
     frames = 0
     # The copy, and float32 codes for obs and next_obs, plus HDF5's own metadata.
@@ -58,12 +60,12 @@ def _encode_dataset(encoder: torch.nn.Module, src: Path, out: Path, progress: bo
         with h5py.File(tmp, "r+") as f:
             for name in progress_bar(names, desc="encoding", unit="demo", disable=not progress):
                 g = f["data"][name]
-                images = g["obs"][image][()]
+                images = read(g["obs"][image])
                 codes = _encode(encoder, images)
                 _replace(g["obs"], codes)
                 frames += len(codes)
                 if "next_obs" in g and image in g["next_obs"]:
-                    next_images = g["next_obs"][image][()]
+                    next_images = read(g["next_obs"][image])
                     # next_obs[t] is obs[t+1] in robomimic's layout: reuse those codes and encode only the
                     # last frame, which halves the work and keeps next_obs/landmarks[t] == obs/landmarks[t+1].
                     if len(next_images) == len(images) and np.array_equal(next_images[:-1], images[1:]):

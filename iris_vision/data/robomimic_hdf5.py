@@ -45,6 +45,36 @@ def _dataset_error_from_message(message: str) -> DatasetError:
     return error
 
 
+def read(ds: h5py.Dataset, index=()) -> np.ndarray:
+    """`ds[index]`; where a chunk does not decode (a damaged file, whose h5py OSError names neither the
+    demo, the key nor the fix), a DatasetError naming them. Every reader of a dataset's arrays uses it."""
+    try:
+        return ds[index]
+    except OSError as e:
+        raise damaged(ds, e) from None
+
+
+def damaged(ds: h5py.Dataset, e: BaseException) -> DatasetError:
+    """The one-line error for an array of `ds`'s file that cannot be read: file, demo, key and the fix."""
+    parts = ds.name.strip("/").split("/")
+    demo, key = (parts[1], "/".join(parts[2:])) if parts[0] == "data" and len(parts) > 2 else (None, "/".join(parts))
+    remake = "re-render it (scripts/render_images.py)" if key.endswith("_image") else "re-create it"
+    return DatasetError(ds.file.filename, f"cannot be read ({str(e).splitlines()[0]})",
+                        f"the file is damaged: {remake}, or copy it again", demo=demo, key=key)
+
+
+def check_readable(f: h5py.File, names: Iterable[str]) -> None:
+    """Decode every chunked array of the demos `names` once (contiguous ones have no chunk to damage),
+    so that a damaged chunk is refused up front, named, instead of being copied into an output as it is."""
+    arrays: list[h5py.Dataset] = []
+    for name in names:
+        f["data"][name].visititems(lambda _, obj: arrays.append(obj) if isinstance(obj, h5py.Dataset) else None)
+    for ds in arrays:
+        if ds.chunks is not None:
+            for chunk in ds.iter_chunks():
+                read(ds, chunk)
+
+
 @dataclass
 class Demo:
     """One demonstration, in memory."""
@@ -109,13 +139,13 @@ def read_demo(f: h5py.File, name: str, load_images: bool = True) -> Demo:
     def group(key: str) -> dict[str, np.ndarray] | None:
         if key not in g:
             return None
-        return {k: g[key][k][()] for k in g[key] if load_images or g[key][k].dtype != np.uint8}
+        return {k: read(g[key][k]) for k in g[key] if load_images or g[key][k].dtype != np.uint8}
 
     return Demo(
-        actions=g["actions"][()],
-        rewards=g["rewards"][()] if "rewards" in g else np.zeros(len(g["actions"])),
-        dones=g["dones"][()] if "dones" in g else np.zeros(len(g["actions"]), dtype=np.int64),
-        states=g["states"][()] if "states" in g else None,
+        actions=read(g["actions"]),
+        rewards=read(g["rewards"]) if "rewards" in g else np.zeros(len(g["actions"])),
+        dones=read(g["dones"]) if "dones" in g else np.zeros(len(g["actions"]), dtype=np.int64),
+        states=read(g["states"]) if "states" in g else None,
         obs=group("obs") or {},
         next_obs=group("next_obs"),
         model_file=g.attrs.get("model_file"),
@@ -235,7 +265,7 @@ def _validate_demo(g, path, name, require_states, require_model, image_keys, ima
             continue
         ds = g[key]
         if ds.dtype.kind == "f" and ds.ndim < 4:  # 4-D floats are images, refused below and by the frame readers
-            values = ds[()]
+            values = read(ds)
             if not np.isfinite(values).all():
                 bad_row = int(np.argwhere(~np.isfinite(values.reshape(len(values), -1)))[0, 0])
                 raise DatasetError(path, f"contains NaN or inf (first at step {bad_row})",

@@ -30,6 +30,7 @@ from iris_vision.data.robomimic_hdf5 import (
     listing,
     missing_demos,
     open_dataset,
+    read,
     read_env_args,
     read_masks,
 )
@@ -158,7 +159,7 @@ def split_names(f: h5py.File, path: str | os.PathLike, filter_key: str | None) -
 def _final_obs(g: h5py.Group, key: str, rows: np.ndarray) -> np.ndarray:
     """s_N: the observation after the last action (next_obs when stored, else s_{N-1} repeated)."""
     if "next_obs" in g and key in g["next_obs"]:
-        return g["next_obs"][key][-1]
+        return read(g["next_obs"][key], -1)
     return rows[-1]
 
 
@@ -173,7 +174,7 @@ def _read_obs(g: h5py.Group, path, name: str, key: str, mode: str = "low_dim") -
             fix = "choose keys the file has with --set data.obs_keys=[...]"
         have = sorted(g["obs"].keys()) if "obs" in g else []
         raise DatasetError(path, f"has no observation '{key}' (it has: {have})", fix, demo=name, key=f"obs/{key}")
-    rows = g["obs"][key][()]
+    rows = read(g["obs"][key])
     rows = rows.reshape(len(rows), -1).astype(np.float32)
     return np.concatenate([rows, _final_obs(g, key, rows).reshape(1, -1).astype(np.float32)])
 
@@ -187,8 +188,8 @@ def _encode_frames(g: h5py.Group, path, name: str, camera: str, encoder: FrameEn
         raise DatasetError(path, f"has no frames '{key}' to encode", f"render them: scripts/render_images.py --camera {camera}",
                            demo=name, key=f"obs/{key}")
     frames = g["obs"][key]
-    out = [encoder(frames[i:i + chunk]).detach().float().cpu().numpy() for i in range(0, len(frames), chunk)]
-    last = g["next_obs"][key][-1:] if "next_obs" in g and key in g["next_obs"] else frames[-1:]
+    out = [encoder(read(frames, np.s_[i:i + chunk])).detach().float().cpu().numpy() for i in range(0, len(frames), chunk)]
+    last = read(g["next_obs"][key], np.s_[-1:]) if "next_obs" in g and key in g["next_obs"] else read(frames, np.s_[-1:])
     out.append(encoder(last).detach().float().cpu().numpy())
     return np.concatenate(out).astype(np.float32)
 
@@ -223,9 +224,9 @@ def load_sequences(
                                    "every demo must store the same observation shapes", demo=name, key=f"obs/{bad}")
             n = len(g["actions"])
             obs_rows.append(np.concatenate(parts, axis=1))
-            acts.append(g["actions"][()].astype(np.float32).reshape(n, -1))
-            rews.append(g["rewards"][()].astype(np.float32) if "rewards" in g else np.zeros(n, np.float32))
-            dones.append(g["dones"][()].astype(np.float32) if "dones" in g else np.zeros(n, np.float32))
+            acts.append(read(g["actions"]).astype(np.float32).reshape(n, -1))
+            rews.append(read(g["rewards"]).astype(np.float32) if "rewards" in g else np.zeros(n, np.float32))
+            dones.append(read(g["dones"]).astype(np.float32) if "dones" in g else np.zeros(n, np.float32))
             lengths.append(n)
     lengths_t = torch.tensor(lengths, dtype=torch.int64)
     zero = torch.zeros(1, dtype=torch.int64)

@@ -18,7 +18,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from iris_vision.data.robomimic_hdf5 import DatasetError, demo_names
+from iris_vision.data.robomimic_hdf5 import DatasetError, demo_names, read
 from iris_vision.envs.graph_reach import ENV_TYPE as GRAPH_REACH_TYPE
 
 ENV_ARGS_KEY = "data.attrs/env_args"
@@ -143,8 +143,8 @@ def check_frames_upright(path: str | os.PathLike, camera: str) -> None:
                 or "model_file" not in g.attrs or "states" not in g or "obs" not in g or key not in g["obs"]
                 or len(g["obs"][key]) == 0 or len(g["states"]) == 0):
             return
-        stored = g["obs"][key][0]
-        states = g["states"][:1]
+        stored = read(g["obs"][key], 0)
+        states = read(g["states"], np.s_[:1])
         model_file = g.attrs["model_file"]
         made = json.loads(data.attrs.get("render_spec", "{}"))
     if stored.dtype != np.uint8 or stored.ndim != 3 or stored.shape[0] != stored.shape[1]:

@@ -15,6 +15,7 @@ import h5py
 import numpy as np
 import torch
 
+from iris_vision.data.robomimic_hdf5 import read
 from landmark import LandmarkEncoder
 from landmark.frames import load_frames, split_demos
 from landmark.probe import PixelPCA, fit_probe, jitter_ratio, mean_error, r2, ridge_predict
@@ -32,9 +33,9 @@ def probe_targets(path: str | os.PathLike, demos: list[str]) -> dict[str, np.nda
             if obj is None or "robot0_eef_pos" not in obs or "robot0_gripper_qpos" not in obs:
                 raise ValueError(f"{path}: {name}: obs needs robot0_eef_pos, robot0_gripper_qpos and one of {OBJECT_KEYS} "
                                  "for the probe; collect with scripts/collect_demos.py, which stores them")
-            out["eef"].append(obs["robot0_eef_pos"][()])
-            out["object"].append(obs[obj][()])
-            q = obs["robot0_gripper_qpos"][()]
+            out["eef"].append(read(obs["robot0_eef_pos"]))
+            out["object"].append(read(obs[obj]))
+            q = read(obs["robot0_gripper_qpos"])
             out["gripper"].append(q[:, :1] - q[:, 1:2])
     return {k: np.concatenate(v).astype(np.float64) for k, v in out.items()}
 

@@ -23,7 +23,7 @@ import h5py
 import numpy as np
 
 from iris_vision.data.files import atomic_output, check_new_output, output_lock
-from iris_vision.data.robomimic_hdf5 import DatasetError, demo_names, open_dataset, write_array
+from iris_vision.data.robomimic_hdf5 import DatasetError, check_readable, demo_names, open_dataset, read, write_array
 from iris_vision.envs.checks import load_demo_model, make_env
 from iris_vision.render.renderer import RenderSpec
 
@@ -80,8 +80,8 @@ def _render_demo(name: str, out_dir: str) -> tuple[str, int, int]:
     with h5py.File(_worker["src"], "r") as f:
         env_args = json.loads(f["data"].attrs["env_args"])
         g = f["data"][name]
-        states = g["states"][()]
-        actions = g["actions"][()]
+        states = read(g["states"])
+        actions = read(g["actions"])
         model_file = g.attrs.get("model_file")
         has_next = "next_obs" in g
         final_state = g.attrs.get("final_state")
@@ -167,6 +167,8 @@ def _render_dataset(src: Path, out: Path, spec: RenderSpec, workers: int, backen
     with open_dataset(src, require_states=True) as f:
         names = demo_names(f)
         lengths = {n: len(f["data"][n]["states"]) for n in names}
+        # The output carries every array of the input as it is stored: a damaged chunk would be copied on.
+        check_readable(f, names)
     parts = parts_dir(out)
     stat = src.stat()
     _check_parts_match(parts, {"src": str(src), "src_size": stat.st_size, "src_mtime": stat.st_mtime_ns, "spec": spec.to_dict()})

@@ -11,7 +11,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from iris_vision.data.robomimic_hdf5 import demo_names  # noqa: E402
+from iris_vision.data.robomimic_hdf5 import demo_names, read  # noqa: E402
 
 
 def length_histogram(lengths: np.ndarray, title: str, out: str | os.PathLike) -> None:
@@ -23,7 +23,7 @@ def length_histogram(lengths: np.ndarray, title: str, out: str | os.PathLike) ->
     ax.set_title(title)
     ax.legend()
     fig.tight_layout()
-    fig.savefig(out)
+    fig.savefig(out, format="png")  # whatever the name ends with (a temporary OUT.partial)
     plt.close(fig)
 
 
@@ -33,7 +33,7 @@ def graph_reach_paths(f: h5py.File, out: str | os.PathLike, max_demos: int = 250
 
     fig, ax = plt.subplots(figsize=(4.5, 4.5), dpi=120)
     for name in demo_names(f)[:max_demos]:
-        pos = f["data"][name]["obs"]["agent_pos"][()]
+        pos = read(f["data"][name]["obs"]["agent_pos"])
         ax.plot(pos[:, 0], pos[:, 1], lw=0.5, alpha=0.35, color="#4477aa")
     pts = grid_points()
     ax.scatter(pts[:, 0], pts[:, 1], s=25, color="black", zorder=3)
@@ -45,5 +45,5 @@ def graph_reach_paths(f: h5py.File, out: str | os.PathLike, max_demos: int = 250
     ax.legend(loc="upper left", fontsize=8)
     ax.set_title("Graph Reach demonstrations")
     fig.tight_layout()
-    fig.savefig(out)
+    fig.savefig(out, format="png")  # whatever the name ends with (a temporary OUT.partial)
     plt.close(fig)
