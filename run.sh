@@ -15,10 +15,11 @@ PY=.venv/bin/python
 [ -f "$OUT/demos.hdf5" ] || $PY scripts/collect_demos.py --task lift --num-demos "$DEMOS" --out "$OUT/demos.hdf5"
 $PY scripts/dataset_info.py --dataset "$OUT/demos.hdf5"
 [ -f "$OUT/frames.hdf5" ] || $PY scripts/render_images.py --dataset "$OUT/demos.hdf5" --out "$OUT/frames.hdf5" --camera "$CAMERA"
-$PY scripts/contact_sheet.py --dataset "$OUT/frames.hdf5" --out "$OUT/frames.png" --camera "$CAMERA"
+[ -f "$OUT/frames.png" ] || $PY scripts/contact_sheet.py --dataset "$OUT/frames.hdf5" --out "$OUT/frames.png" --camera "$CAMERA"
 [ -f "$OUT/landmarks/landmarks.ckpt" ] ||
     $PY scripts/pretrain_landmarks.py --dataset "$OUT/frames.hdf5" --out "$OUT/landmarks" --max-steps "$LANDMARK_STEPS"
-$PY scripts/probe_landmarks.py --ckpt "$OUT/landmarks/landmarks.ckpt" --dataset "$OUT/frames.hdf5"
+[ -f "$OUT/landmarks/probe.md" ] ||
+    $PY scripts/probe_landmarks.py --ckpt "$OUT/landmarks/landmarks.ckpt" --dataset "$OUT/frames.hdf5"
 [ -f "$OUT/encoded.hdf5" ] ||
     $PY scripts/encode_landmarks.py --ckpt "$OUT/landmarks/landmarks.ckpt" --dataset "$OUT/frames.hdf5" --out "$OUT/encoded.hdf5"
 $PY scripts/run_experiment.py --config configs/experiments/quickstart.yaml --out "$OUT/experiment" \

@@ -7,7 +7,7 @@ Ridge regression from the codes to robot0_eef_pos, the object position (cube_pos
 gripper opening, fitted on the training demos (mask/train) and scored on held-out demos
 (mask/valid): R² and mean error in cm, beside PCA-32 of pixels and the untrained architecture on
 the same split; plus landmark jitter between consecutive frames relative to their motion.
-Writes the table to --out (default: probe.md beside the checkpoint).
+Writes the table to --out (default: probe.md beside the checkpoint), which must not exist yet.
 """
 
 from __future__ import annotations
@@ -27,19 +27,27 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--quiet", action="store_true")
     args = p.parse_args(argv)
 
+    from iris_vision.data.files import atomic_output, check_new_output, output_lock
     from iris_vision.eval.landmark_probe import format_probe, probe
     from landmark import LandmarkEncoder
 
+    out = Path(args.out or Path(args.ckpt).with_name("probe.md"))
     try:
-        encoder = LandmarkEncoder.load(args.ckpt)
-        result = probe(encoder, args.dataset, args.train_key, args.valid_key, progress=not args.quiet)
+        # As every output: checked before the work (not an existing file, a directory or an input), one
+        # run at a time (OUT.lock), written complete or not at all.
+        check_new_output(out, inputs=[args.ckpt, args.dataset])
+        with output_lock(out):
+            encoder = LandmarkEncoder.load(args.ckpt)
+            result = probe(encoder, args.dataset, args.train_key, args.valid_key, progress=not args.quiet)
+            table = (f"Probe of {args.ckpt} on {args.dataset} (train: mask/{args.train_key}, scored: mask/{args.valid_key})"
+                     "\n\n" + format_probe(result))
+            with atomic_output(out) as tmp:
+                tmp.write_text(table + "\n")
     except (OSError, ValueError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
-    table = f"Probe of {args.ckpt} on {args.dataset} (train: mask/{args.train_key}, scored: mask/{args.valid_key})\n\n" + format_probe(result)
     print(table)
-    out = Path(args.out or Path(args.ckpt).with_name("probe.md"))
-    out.write_text(table + "\n")
+    print(f"wrote {out}")
     return 0
 
 

@@ -328,6 +328,51 @@ def test_outputs_are_never_overwritten_shared_or_left_half_written(random_lift_f
     assert not [p for p in tmp_path.rglob("*") if p.name.endswith((".tmp", ".partial"))]
 
 
+def test_the_probe_sheet_and_info_outputs_are_checked_as_every_output_is(rendered_lift_file, encoder_ckpt, tmp_path, capsys):
+    """probe_landmarks --out, contact_sheet --out and dataset_info --out-dir: refused before any work when
+    they name an existing file, a directory or an input, or are being written by another run; a disk
+    that takes no more is one line, with no .partial left."""
+    existing = tmp_path / "existing.md"
+    existing.write_text("an earlier result")
+    tools = {
+        "probe": (probe_landmarks.main, ["--ckpt", str(encoder_ckpt), "--dataset", str(rendered_lift_file), "--quiet"],
+                  [rendered_lift_file, encoder_ckpt]),
+        "sheet": (contact_sheet.main, ["--dataset", str(rendered_lift_file)], [rendered_lift_file]),
+    }
+    for tool, (main, argv, inputs) in tools.items():
+        line = refused(main, [*argv, "--out", str(existing)], capsys, [*inputs, existing], None)
+        assert f"error: {existing}: already exists" in line, (tool, line)
+        line = refused(main, [*argv, "--out", str(tmp_path)], capsys, inputs, None)
+        assert f"error: {tmp_path}: is a directory" in line, (tool, line)
+        for source in inputs:
+            line = refused(main, [*argv, "--out", str(source)], capsys, inputs, None)
+            assert "is also an input of this command" in line, (tool, line)
+        out = tmp_path / f"{tool}.out"
+        with output_lock(out):
+            line = refused(main, [*argv, "--out", str(out)], capsys, inputs, out)
+            assert f"is being written by another run (pid {os.getpid()}" in line, (tool, line)
+    # The probe's default output, probe.md beside the checkpoint, is not overwritten either.
+    probe_md = encoder_ckpt.with_name("probe.md")
+    probe_md.write_text("an earlier probe")
+    try:
+        line = refused(probe_landmarks.main, tools["probe"][1], capsys, [rendered_lift_file, encoder_ckpt, probe_md], None)
+        assert f"error: {probe_md}: already exists" in line
+    finally:
+        probe_md.unlink()
+    line = refused(dataset_info.main, ["--dataset", str(rendered_lift_file), "--out-dir", str(existing)], capsys,
+                   [rendered_lift_file, existing], None)
+    assert f"error: {existing}: is a file, and --out names a run directory here" in line
+
+    # A disk that takes no more: here a file-size limit of 10 kB, in a process of its own.
+    sheet = tmp_path / "sheet.png"
+    result = subprocess.run([sys.executable, str(ROOT / "scripts" / "contact_sheet.py"), "--dataset", str(rendered_lift_file),
+                             "--out", str(sheet)], capture_output=True, text=True, timeout=300,
+                            preexec_fn=lambda: resource.setrlimit(resource.RLIMIT_FSIZE, (10_000, 10_000)))
+    assert result.returncode == 2, result.stderr
+    assert f"error: {sheet}: could not be written: File too large" in error_line(result.stderr)
+    assert not sheet.exists() and not partial_path(sheet).exists()
+
+
 # --- resuming pretraining on something else ----------------------------------------------------------
 def test_resuming_pretraining_on_another_dataset_or_config_is_refused(tmp_path, capsys):
     frames = frames_file(tmp_path / "frames.hdf5")
