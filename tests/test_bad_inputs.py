@@ -212,6 +212,12 @@ def test_frames_upside_down_or_float_are_refused_by_pretraining_and_encoding(ren
         line = refused(encode_landmarks.main, ["--ckpt", str(encoder_ckpt), "--dataset", str(bad), "--out", str(out),
                                                "--device", "cpu", "--quiet"], capsys, [bad], out)
         assert f"error: {bad}: {expected}" in line
+        # Encoding inside training (train_iris --landmark-ckpt): the same checks.
+        out = tmp_path / f"{bad.stem}_run"
+        line = refused(train_iris.main, ["--obs", "image", "--landmark-ckpt", str(encoder_ckpt), "--dataset", str(bad),
+                                         "--filter-key", "none", "--out", str(out), *TRAIN_TINY], capsys, [bad],
+                       out / "policy.ckpt")
+        assert f"error: {bad}: {expected}" in line
     # The encoder itself refuses float frames in 0-255, whichever path hands them over.
     from landmark import LandmarkEncoder
 

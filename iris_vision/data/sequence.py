@@ -188,6 +188,10 @@ def _encode_frames(g: h5py.Group, path, name: str, camera: str, encoder: FrameEn
         raise DatasetError(path, f"has no frames '{key}' to encode", f"render them: scripts/render_images.py --camera {camera}",
                            demo=name, key=f"obs/{key}")
     frames = g["obs"][key]
+    # The encoder reads float frames as [0, 1]: floats in 0-255 would train on garbage codes (as encode_landmarks).
+    if frames.dtype != np.uint8:
+        raise DatasetError(path, f"frames are {frames.dtype}, not uint8 (0-255)",
+                           "store frames as uint8, as scripts/render_images.py writes them", demo=name, key=f"obs/{key}")
     out = [encoder(read(frames, np.s_[i:i + chunk])).detach().float().cpu().numpy() for i in range(0, len(frames), chunk)]
     last = read(g["next_obs"][key], np.s_[-1:]) if "next_obs" in g and key in g["next_obs"] else read(frames, np.s_[-1:])
     out.append(encoder(last).detach().float().cpu().numpy())
