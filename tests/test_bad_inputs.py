@@ -266,7 +266,8 @@ def test_a_damaged_chunk_is_named_by_every_tool_that_reads_it(rendered_lift_file
                       tmp_path / f"t_{demo}" / "policy.ckpt"),
             # Another camera's frames: the damaged ones would be copied into the output as they are.
             "render": (render_images.main, ["--dataset", str(bad), "--out", str(tmp_path / f"r_{demo}.hdf5"), "--camera",
-                                            "agentview", "--size", "32", "--workers", "1", "--quiet"], tmp_path / f"r_{demo}.hdf5"),
+                                            "agentview", "--size", "32", "--workers", "1", "--quiet"],
+                       tmp_path / f"r_{demo}.hdf5"),
         }
         if frame == 0:  # the sheet shows first, middle and last frames
             runs["contact sheet"] = (contact_sheet.main, ["--dataset", str(bad), "--out", str(tmp_path / "sheet.png")],
