@@ -61,7 +61,7 @@ def main(argv: list[str] | None = None) -> int:
 
     import yaml
 
-    from iris_vision.data.files import atomic_output, check_new_output
+    from iris_vision.data.files import atomic_output, check_new_output, output_lock
     from iris_vision.data.robomimic_hdf5 import DatasetError
     from iris_vision.eval.evaluate import HORIZONS_FILE, EvaluationError, evaluate, load_eval_config, write_outputs
     from iris_vision.eval.metrics import length_text, one_line
@@ -75,13 +75,15 @@ def main(argv: list[str] | None = None) -> int:
                                    workers=args.workers, seed=args.seed, video=args.video, backend=args.backend, obs=args.obs,
                                    out=str(out), progress=False if args.quiet else None)
             check_new_output(out, inputs=[ckpt], directory=True)  # --out a file, the checkpoint say: refused before the rollouts
-            with atomic_output(out / "eval_config.yaml") as tmp:
-                tmp.write_text(yaml.safe_dump({"checkpoint": str(ckpt), **asdict(cfg)}, sort_keys=False))
-            ev = evaluate(str(ckpt), cfg)
+            with output_lock(out):  # a second evaluation into the same --out stops at once, naming this one's pid
+                with atomic_output(out / "eval_config.yaml") as tmp:
+                    tmp.write_text(yaml.safe_dump({"checkpoint": str(ckpt), **asdict(cfg)}, sort_keys=False))
+                ev = evaluate(str(ckpt), cfg)
+                # In the try: a disk that refuses metrics.json or the videos is one line too.
+                path = write_outputs(ev, out, {"checkpoint": str(ckpt), "seed": cfg.seed, "horizon": ev.horizon})
         except (EvaluationError, DatasetError, FileNotFoundError, KeyError, ValueError) as e:
             print(f"error: {e}", file=sys.stderr)
             return 2
-        path = write_outputs(ev, out, {"checkpoint": str(ckpt), "seed": cfg.seed, "horizon": ev.horizon})
         print(f"{ckpt}: {one_line(ev.metrics)} -> {path}", flush=True)
         m = ev.metrics
         rows.append(f"| {ckpt} | {m['success_rate']:.1f} | {length_text(m)} | {m['task_return']:.1f} | {m['errors']} |")

@@ -34,6 +34,7 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     os.environ.setdefault("OMP_NUM_THREADS", "1")
 
+    from iris_vision.data.files import check_new_output, output_lock
     from iris_vision.data.robomimic_hdf5 import DatasetError
     from iris_vision.eval.evaluate import EvaluationError
     from iris_vision.eval.experiment import RunErrors, load_experiment, run_experiment
@@ -41,8 +42,10 @@ def main(argv: list[str] | None = None) -> int:
 
     try:
         cfg = load_experiment(args.config, args.overrides)
-        out = run_experiment(cfg, args.out or Path("runs/experiments") / cfg["name"], progress=not args.quiet)
-        report = make_report(out)
+        out = check_new_output(args.out or Path("runs/experiments") / cfg["name"], inputs=[cfg["dataset"]], directory=True)
+        with output_lock(out):  # a second run of the same experiment stops at once, naming this one's pid
+            out = run_experiment(cfg, out, progress=not args.quiet)
+            report = make_report(out)
     except RunErrors as e:  # as evaluate.py: 3 when episodes ended in an error (those runs stay unfinished)
         print(f"error: {e}", file=sys.stderr)
         return 3

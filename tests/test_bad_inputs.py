@@ -18,6 +18,7 @@ import collect_demos
 import contact_sheet
 import dataset_info
 import encode_landmarks
+import evaluate
 import h5py
 
 # Imported before anything renders in this process (render_images --workers 1 renders here): importing
@@ -378,6 +379,30 @@ def test_the_probe_sheet_and_info_outputs_are_checked_as_every_output_is(rendere
     assert result.returncode == 2, result.stderr
     assert f"error: {sheet}: could not be written: File too large" in error_line(result.stderr)
     assert not sheet.exists() and not partial_path(sheet).exists()
+
+
+def test_evaluations_and_experiments_are_written_by_one_run_at_a_time(lines, tmp_path, capsys):
+    """evaluate.py --out and run_experiment.py --out as every other output: a second run stops at once,
+    naming the first's pid; a file where a directory is meant is refused before any work."""
+    run = tmp_path / "run"
+    assert train_iris.main(["--dataset", str(lines), "--out", str(run), *TRAIN_TINY]) == 0
+    policy = run / "policy.ckpt"
+    out = tmp_path / "eval"
+    argv = ["--ckpt", str(policy), "--episodes", "1", "--workers", "0", "--quiet", "--out", str(out)]
+    with output_lock(out):
+        line = refused(evaluate.main, argv, capsys, [policy], out / "metrics.json")
+        assert f"error: {out}: is being written by another run (pid {os.getpid()}" in line
+    config = tmp_path / "experiment.yaml"
+    config.write_text(f"name: one\ndataset: {lines}\nalgos: [bc]\nseeds: [0]\nsubsets: [train]\n")
+    exp = tmp_path / "exp"
+    with output_lock(exp):
+        line = refused(run_experiment.main, ["--config", str(config), "--out", str(exp), "--quiet"], capsys, [lines],
+                       exp / "report.md")
+        assert f"error: {exp}: is being written by another run (pid {os.getpid()}" in line
+    assert not (exp / "experiment.yaml").exists()  # refused before anything was written
+    line = refused(run_experiment.main, ["--config", str(config), "--out", str(policy), "--quiet"], capsys, [lines, policy],
+                   None)
+    assert f"error: {policy}: is a file, and --out names a run directory here" in line
 
 
 # --- resuming pretraining on something else ----------------------------------------------------------
