@@ -119,3 +119,27 @@ class WeightsOnlyCheckpointIO(TorchCheckpointIO):
     def load_checkpoint(self, path, map_location: Callable | Any = None, weights_only: bool | None = None) -> dict[str, Any]:
         # map_location None, as Lightning's own default: tensors return to the device they were saved from
         return load_checkpoint(path, self.what, self.fix, map_location)
+
+
+class AtomicWeightsOnlyCheckpointIO(WeightsOnlyCheckpointIO):
+    """WeightsOnlyCheckpointIO whose saves are whole or absent: written as `<path>.partial` and renamed
+    when complete. A save the disk refuses (full, read-only, over the file-size limit) leaves nothing
+    behind (a truncated last.ckpt would be refused on resume) and is a CheckpointError naming the file."""
+
+    def save_checkpoint(self, checkpoint: dict[str, Any], path, storage_options: Any | None = None) -> None:
+        path = Path(path)
+        tmp = path.with_name(path.name + ".partial")
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            super().save_checkpoint(checkpoint, tmp, storage_options)
+            os.replace(tmp, path)
+        except BaseException as e:
+            tmp.unlink(missing_ok=True)
+            if isinstance(e, (OSError, RuntimeError)):  # torch.save reports a refused write as a RuntimeError
+                raise CheckpointError(path, f"could not be written ({type(e).__name__}: {_first_line(e)})",
+                                      "free disk space or raise the file-size limit (ulimit -f), then rerun to resume") from None
+            raise
+
+
+def _first_line(e: BaseException) -> str:
+    return (str(e).splitlines() or [""])[0][:120]

@@ -11,7 +11,7 @@ from lightning.pytorch.callbacks import ModelCheckpoint
 from lightning.pytorch.loggers import CSVLogger, TensorBoardLogger
 
 from landmark.callbacks import LandmarkPictures
-from landmark.checkpoints import CheckpointError, WeightsOnlyCheckpointIO
+from landmark.checkpoints import AtomicWeightsOnlyCheckpointIO, CheckpointError
 from landmark.config import load_config, save_config
 from landmark.datamodule import LandmarkDataModule
 from landmark.frames import FrameDataError, only_camera
@@ -93,7 +93,7 @@ def pretrain(cfg: dict, dataset: str | os.PathLike, out: str | os.PathLike, prog
         num_sanity_val_steps=0, logger=loggers,
         callbacks=[*callbacks, checkpoints, LandmarkPictures(out), *lightning_progress(progress)],
         enable_progress_bar=progress, log_every_n_steps=min(50, t["val_every_steps"]), default_root_dir=out,
-        enable_model_summary=progress, plugins=[WeightsOnlyCheckpointIO("landmark resume checkpoint")],
+        enable_model_summary=progress, plugins=[AtomicWeightsOnlyCheckpointIO("landmark resume checkpoint")],
     )
     # Resuming reads last.ckpt weights-only (the plugin above), so a tampered file cannot run code.
     trainer.fit(module, datamodule=dm, ckpt_path=last if last.exists() else None, weights_only=True)
@@ -101,13 +101,6 @@ def pretrain(cfg: dict, dataset: str | os.PathLike, out: str | os.PathLike, prog
         raise FrameDataError(dataset, f"training stopped after {trainer.global_step} of {t['max_steps']} steps",
                              "give the training split more frames than data.batch_size")
     final = out / "landmarks.ckpt"
-    tmp = Path(str(final) + ".tmp")
-    try:
-        trainer.save_checkpoint(tmp)
-        os.replace(tmp, final)
-    except (OSError, RuntimeError) as e:  # a full or read-only disk: no half-written file left behind
-        tmp.unlink(missing_ok=True)
-        raise CheckpointError(final, f"could not be written ({type(e).__name__}: {str(e).splitlines()[0][:120]})",
-                              "free disk space or raise the file-size limit (ulimit -f), then rerun to resume") from None
+    trainer.save_checkpoint(final)  # whole or absent, as every checkpoint (AtomicWeightsOnlyCheckpointIO)
     return final
 

@@ -405,6 +405,25 @@ def test_evaluations_and_experiments_are_written_by_one_run_at_a_time(lines, tmp
     assert f"error: {policy}: is a file, and --out names a run directory here" in line
 
 
+def test_a_disk_that_refuses_a_pretraining_checkpoint_leaves_no_half_written_one(tmp_path):
+    """Pretraining's checkpoints are written under a temporary name: a file-size limit (a full disk alike)
+    that stops one is one line naming it and the fix, with no truncated step_*.ckpt or last.ckpt (which
+    the rerun would refuse to resume from) and no .partial; the rerun without the limit then trains."""
+    frames = frames_file(tmp_path / "frames.hdf5")
+    out = tmp_path / "landmarks"
+    argv = [sys.executable, str(ROOT / "scripts" / "pretrain_landmarks.py"), "--dataset", str(frames), "--out", str(out),
+            "--quiet", *flags(LANDMARK_TINY)]
+    # 100 kB: the config, logs and pictures fit, a checkpoint (about 0.5 MB) does not.
+    result = subprocess.run(argv, capture_output=True, text=True, timeout=300, env={**os.environ, "OMP_NUM_THREADS": "1"},
+                            preexec_fn=lambda: resource.setrlimit(resource.RLIMIT_FSIZE, (100_000, 100_000)))
+    assert result.returncode == 2, result.stderr
+    line = error_line(result.stderr)
+    assert line.startswith(f"error: {out / 'checkpoints'}/") and "could not be written" in line and "ulimit -f" in line, line
+    assert not list(out.rglob("*.ckpt")) and not [p for p in out.rglob("*") if p.name.endswith((".tmp", ".partial"))]
+    assert pretrain_landmarks.main(argv[2:]) == 0
+    assert torch.load(out / "landmarks.ckpt", weights_only=True)["global_step"] == 2
+
+
 # --- resuming pretraining on something else ----------------------------------------------------------
 def test_resuming_pretraining_on_another_dataset_or_config_is_refused(tmp_path, capsys):
     frames = frames_file(tmp_path / "frames.hdf5")
