@@ -16,3 +16,19 @@ def below_minimum(args: argparse.Namespace, **minimum: int) -> str | None:
             flag = "--" + dest.replace("_", "-")
             return f"{flag} {value}: must be at least {least}; fix: pass {flag} {least} or more, or leave it out for its default"
     return None
+
+
+def config_below_minimum(cfg: dict, minimum: dict[str, int]) -> str | None:
+    """As below_minimum, for config values by dotted key (`train.batch_size`), as --set gives them: the
+    first one that is not a whole number at least its minimum, as a one-line error, or None. A batch of
+    0 trained to exit 0 with no data seen; others failed deep inside Lightning with a traceback."""
+    for key, least in minimum.items():
+        node = cfg
+        for part in key.split("."):
+            node = node.get(part) if isinstance(node, dict) else None
+        if node is None:
+            continue
+        if isinstance(node, bool) or not isinstance(node, int) or node < least:
+            return (f"{key} {node!r}: must be a whole number, at least {least}; fix: pass --set {key}=N with N >= {least}, "
+                    "or leave it at its default")
+    return None

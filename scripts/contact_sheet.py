@@ -19,6 +19,13 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--per-demo", type=int, default=6)
     args = p.parse_args(argv)
 
+    from iris_vision.cli import below_minimum
+
+    bad = below_minimum(args, demos=1, per_demo=1)
+    if bad:
+        print(f"error: {bad}", file=sys.stderr)
+        return 2
+
     from iris_vision.data.files import atomic_output, check_new_output, output_lock
     from iris_vision.data.robomimic_hdf5 import DatasetError, open_dataset
     from iris_vision.viz.contact_sheet import contact_sheet, write_png

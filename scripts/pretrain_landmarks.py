@@ -35,7 +35,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--quiet", action="store_true")
     args = p.parse_args(argv)
 
-    from iris_vision.cli import below_minimum
+    from iris_vision.cli import below_minimum, config_below_minimum
 
     bad = below_minimum(args, max_steps=1)
     if bad:
@@ -61,6 +61,11 @@ def main(argv: list[str] | None = None) -> int:
         cfg = apply_overrides(load_config(args.config), overrides)
     except (OSError, ValueError) as e:
         print(f"error: {e}", file=sys.stderr)
+        return 2
+    bad = config_below_minimum(cfg, {"data.batch_size": 1, "data.image_size": 8, "data.valid_frames": 1, "model.num_landmarks": 1,
+                                     "trainer.max_steps": 1, "trainer.val_every_steps": 1, "trainer.checkpoint_every_steps": 1})
+    if bad:
+        print(f"error: {bad}", file=sys.stderr)
         return 2
     out = Path(args.out or ROOT / "runs" / "landmarks" / Path(args.dataset).stem)
     try:

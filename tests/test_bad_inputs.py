@@ -474,6 +474,20 @@ def test_nonsense_command_line_values_are_refused(lines, tmp_path, capsys):
     line = refused(train_iris.main, ["--dataset", str(lines), "--out", str(tmp_path / "run"), "--max-steps", "0"], capsys,
                    [lines], tmp_path / "run" / "policy.ckpt")
     assert line.startswith("error: --max-steps 0: must be at least 1")
+    # Config values by --set: a batch of 0 trained to exit 0 on no data; pretraining's was a traceback.
+    line = refused(train_iris.main, ["--dataset", str(lines), "--out", str(tmp_path / "run"), *TRAIN_TINY, "--set",
+                                     "train.batch_size=0"], capsys, [lines], tmp_path / "run" / "policy.ckpt")
+    assert line.startswith("error: train.batch_size 0: must be a whole number, at least 1; fix: pass --set train.batch_size=N")
+    frames = frames_file(tmp_path / "frames.hdf5")
+    for setting in ("data.batch_size=0", "trainer.val_every_steps=-1"):
+        line = refused(pretrain_landmarks.main, ["--dataset", str(frames), "--out", str(tmp_path / "landmarks"), "--quiet",
+                                                 *flags([*LANDMARK_TINY, setting])], capsys, [frames],
+                       tmp_path / "landmarks" / "landmarks.ckpt")
+        assert line.startswith(f"error: {setting.replace('=', ' ')}: must be a whole number"), line
+    for flag in ("--demos", "--per-demo"):
+        line = refused(contact_sheet.main, ["--dataset", str(frames), "--out", str(tmp_path / "sheet.png"), flag, "0"],
+                       capsys, [frames], tmp_path / "sheet.png")
+        assert line.startswith(f"error: {flag} 0: must be at least 1")
     config = tmp_path / "experiment.yaml"
     config.write_text(f"name: typo\ndataset: {lines}\nalgos: [iris, irs]\nseeds: [0]\nsubsets: [train]\n")
     line = refused(run_experiment.main, ["--config", str(config), "--out", str(tmp_path / "exp"), "--quiet"], capsys, [lines],

@@ -24,6 +24,7 @@ from lightning.pytorch.utilities.exceptions import SIGTERMException
 from iris_vision import interrupts
 from iris_vision.algos import PolicyModule, algo_class
 from iris_vision.algos.base import check_encoder_blob
+from iris_vision.cli import config_below_minimum
 from iris_vision.data.files import check_new_output, output_lock
 from iris_vision.data.robomimic_hdf5 import DatasetError, open_dataset
 from iris_vision.data.sequence import IMAGE_MODES, DataConfig, ObsSpec, SequenceDataModule
@@ -96,6 +97,10 @@ def train(cfg: dict, dataset: str | os.PathLike, out: str | os.PathLike, obs_mod
           progress: bool = True, extra_callbacks: list[L.Callback] = ()) -> PolicyModule:
     """Train into the run directory `out` (which must not be a file, the dataset say), holding OUT.lock
     meanwhile so that a second run on the same directory stops at once."""
+    bad = config_below_minimum(cfg, {"train.batch_size": 1, "train.max_steps": 1, "train.ckpt_every": 1, "train.log_every": 1,
+                                     "train.eval_every": 0, "train.num_threads": 1})
+    if bad:
+        raise ValueError(bad)
     out = check_new_output(out, inputs=[dataset], directory=True)
     with output_lock(out):
         return _train(cfg, dataset, out, obs_mode, landmark_ckpt, resume, evaluate, progress, extra_callbacks)
