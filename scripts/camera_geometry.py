@@ -16,7 +16,6 @@ import argparse
 import json
 import sys
 
-import h5py
 import numpy as np
 
 
@@ -29,15 +28,20 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--fit", action="store_true")
     args = p.parse_args(argv)
 
+    from iris_vision.data.robomimic_hdf5 import DatasetError, demo_names, open_dataset, read  # noqa: I001
     from iris_vision.render.cameras import fit_front_camera, pixels_per_cm, project, with_camera, workspace_points  # noqa: I001
 
     import mujoco  # after iris_vision, which picks the off-screen GL backend mujoco binds to
 
-    with h5py.File(args.dataset, "r") as f:
-        env_name = json.loads(f["data"].attrs["env_args"])["env_name"]
-        names = list(f["data"])
-        xml = f["data"][names[0]].attrs["model_file"]
-        states = np.concatenate([f["data"][n]["states"][:: args.every] for n in names])
+    try:  # a missing, damaged or state-less file: one line, as every tool's
+        with open_dataset(args.dataset, require_states=True) as f:
+            env_name = json.loads(f["data"].attrs["env_args"])["env_name"]
+            names = demo_names(f)
+            xml = f["data"][names[0]].attrs["model_file"]
+            states = np.concatenate([read(f["data"][n]["states"], np.s_[:: args.every]) for n in names])
+    except DatasetError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
     model = mujoco.MjModel.from_xml_string(with_camera(xml, env_name, args.camera))
     data = mujoco.MjData(model)
     site = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, "gripper0_right_grip_site")

@@ -14,6 +14,7 @@ import sys
 from collections.abc import Callable
 from pathlib import Path
 
+import camera_geometry
 import collect_demos
 import contact_sheet
 import dataset_info
@@ -290,6 +291,22 @@ def test_a_damaged_chunk_is_named_by_every_tool_that_reads_it(rendered_lift_file
     }.items():
         line = refused(main, argv, capsys, [bad], final)
         assert line.startswith(expected) and line.endswith(fix), (tool, line)
+
+
+def test_camera_geometry_reads_its_dataset_as_every_tool_does(random_lift_file, tmp_path, capsys):
+    """The diagnostic script opens its file through the same checks: a missing file or NaN states are one line."""
+    missing = tmp_path / "nosuch.hdf5"
+    assert refused(camera_geometry.main, ["--dataset", str(missing)], capsys, [], None) == \
+        f"error: {missing}: no such file; fix: check the path"
+
+    def poison(f: h5py.File) -> None:
+        states = f["data/demo_1/states"][()]
+        states[2, 3] = np.nan
+        replace(f, "data/demo_1/states", states)
+
+    bad = edited(random_lift_file, tmp_path / "nan.hdf5", poison)
+    line = refused(camera_geometry.main, ["--dataset", str(bad)], capsys, [bad], None)
+    assert line.startswith(f"error: {bad}: demo_1: 'states': contains NaN or inf (first at step 2)")
 
 
 # --- outputs: never overwritten, never shared, never left half-written -------------------------------
