@@ -16,7 +16,10 @@ import argparse
 import sys
 from pathlib import Path
 
+from iris_vision.interrupts import exits_on_signals
 
+
+@exits_on_signals("nothing was written under OUT; rerun the same command")
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--ckpt", required=True)

@@ -309,6 +309,37 @@ def test_camera_geometry_reads_its_dataset_as_every_tool_does(random_lift_file, 
     assert line.startswith(f"error: {bad}: demo_1: 'states': contains NaN or inf (first at step 2)")
 
 
+# Runs a script's main with a SIGTERM sent to itself from inside the work (`lib.<function>`, patched).
+SIGNALLED = """
+import os, signal, sys
+sys.path.insert(0, {scripts!r})
+import importlib
+script, lib = importlib.import_module({script!r}), importlib.import_module({lib!r})
+real = getattr(lib, {function!r})
+def signalled(*args, **kwargs):
+    os.kill(os.getpid(), signal.SIGTERM)
+    return real(*args, **kwargs)
+setattr(lib, {function!r}, signalled)
+sys.exit(script.main(sys.argv[1:]))
+"""
+
+
+def test_sigterm_mid_encoding_or_probing_exits_143_leaving_nothing_half_written(rendered_lift_file, encoder_ckpt, tmp_path):
+    """The single-process tools that take minutes on a real dataset: SIGTERM ends them with status 143
+    and one line, with no OUT, no OUT.partial and no OUT.lock left (before: killed outright, both left)."""
+    runs = {"encode": ("encode_landmarks", "iris_vision.data.encode_landmarks", "_encode", tmp_path / "encoded.hdf5",
+                       ["--ckpt", str(encoder_ckpt), "--dataset", str(rendered_lift_file), "--device", "cpu", "--quiet"]),
+            "probe": ("probe_landmarks", "iris_vision.eval.landmark_probe", "probe_targets", tmp_path / "probe.md",
+                      ["--ckpt", str(encoder_ckpt), "--dataset", str(rendered_lift_file), "--quiet"])}
+    for tool, (script, lib, function, out, argv) in runs.items():
+        code = SIGNALLED.format(scripts=str(ROOT / "scripts"), script=script, lib=lib, function=function)
+        result = subprocess.run([sys.executable, "-c", code, *argv, "--out", str(out)], capture_output=True, text=True,
+                                timeout=300, env={**os.environ, "OMP_NUM_THREADS": "1"})
+        assert result.returncode == 143, (tool, result.returncode, result.stderr[-2000:])
+        assert "interrupted by SIGTERM" in result.stderr and "Traceback" not in result.stderr, result.stderr
+        assert not out.exists() and not partial_path(out).exists() and not lock_path(out).exists(), tool
+
+
 # --- outputs: never overwritten, never shared, never left half-written -------------------------------
 def test_outputs_are_never_overwritten_shared_or_left_half_written(random_lift_file, lines, tmp_path, capsys):
     render = ["--dataset", str(random_lift_file), "--workers", "1", "--quiet"]
