@@ -5,7 +5,8 @@
         [--max-steps N] [--out DIR] [--set section.key=value] ...
 
 Writes DIR/landmarks.ckpt (final), DIR/checkpoints/ (every trainer.checkpoint_every_steps, and
-last.ckpt), DIR/config.yaml (the config as run), DIR/logs/version_<i>/metrics.csv (one version per (re)start), DIR/tensorboard/, and
+last.ckpt), DIR/config.yaml (the config as run), DIR/logs/version_<i>/metrics.csv (one version per
+(re)start), DIR/tensorboard/, and
 pictures: DIR/pictures/step_<N>.png at each validation and DIR/landmarks.png at the end. Rerun the
 same command after an interruption to resume from DIR/checkpoints/last.ckpt. SIGINT/SIGTERM stop at
 the next step boundary, save last.ckpt there and exit 130/143; finished checkpoints stay.
