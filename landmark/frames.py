@@ -129,7 +129,8 @@ def load_frames(path: str | os.PathLike, demos: list[str], camera: str, image_si
                 chunks.append(d[()])
             except OSError as e:  # a damaged compressed chunk: h5py's error names neither the demo nor the fix
                 raise FrameDataError(path, f"cannot be read ({str(e).splitlines()[0]})",
-                                     "the file is damaged: re-render it (scripts/render_images.py), or copy it again", demo=name, key=f"obs/{key}") from None
+                                     "the file is damaged: re-render it (scripts/render_images.py), or copy it again",
+                                     demo=name, key=f"obs/{key}") from None
             index.append(np.full(len(d), i, dtype=np.int64))
     lengths = np.array([len(c) for c in chunks])
     return Frames(np.concatenate(chunks), np.concatenate(index), np.concatenate([[0], np.cumsum(lengths)[:-1]]), list(demos))
