@@ -71,8 +71,9 @@ def check_readable(f: h5py.File, names: Iterable[str]) -> None:
         f["data"][name].visititems(lambda _, obj: arrays.append(obj) if isinstance(obj, h5py.Dataset) else None)
     for ds in arrays:
         if ds.chunks is not None:
-            for chunk in ds.iter_chunks():
-                read(ds, chunk)
+            # 256 rows at a time: a read per chunk costs 20x more in h5py's selection code than the decoding
+            for start in range(0, len(ds), 256) if ds.ndim else [None]:
+                read(ds, () if start is None else np.s_[start:start + 256])
 
 
 @dataclass
