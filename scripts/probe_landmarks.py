@@ -24,13 +24,16 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--ckpt", required=True)
     p.add_argument("--dataset", required=True)
-    p.add_argument("--train-key", default="train")
-    p.add_argument("--valid-key", default="valid")
+    p.add_argument("--train-key", default=None,
+                   help="filter key the probe is fitted on (default train; a file without mask/train and mask/valid "
+                        "holds every tenth demo out)")
+    p.add_argument("--valid-key", default=None, help="filter key the probe is scored on (default valid)")
     p.add_argument("--out", default=None)
     p.add_argument("--quiet", action="store_true")
     args = p.parse_args(argv)
 
     from iris_vision.data.files import atomic_output, check_new_output, output_lock
+    from iris_vision.data.robomimic_hdf5 import DatasetError, open_dataset, read_masks
     from iris_vision.eval.landmark_probe import format_probe, probe
     from landmark import LandmarkEncoder
 
@@ -40,10 +43,19 @@ def main(argv: list[str] | None = None) -> int:
         # run at a time (OUT.lock), written complete or not at all.
         check_new_output(out, inputs=[args.ckpt, args.dataset])
         with output_lock(out):
+            with open_dataset(args.dataset) as f:  # the file's checks (NaN in the probe's targets, say), and its masks
+                masks = read_masks(f)
+            # A filter key asked for by name and absent: refused, not silently replaced by every tenth demo.
+            for flag, key in (("--train-key", args.train_key), ("--valid-key", args.valid_key)):
+                if key is not None and key not in masks:
+                    raise DatasetError(args.dataset, f"has no filter key '{key}' (it has: {sorted(masks)})",
+                                       f"pass {flag} with one of them, or leave it out", key=f"mask/{key}")
+            train_key, valid_key = args.train_key or "train", args.valid_key or "valid"
+            split = (f"train: mask/{train_key}, scored: mask/{valid_key}" if {train_key, valid_key} <= set(masks)
+                     else "every tenth demo held out: the file has no mask/train and mask/valid")
             encoder = LandmarkEncoder.load(args.ckpt)
-            result = probe(encoder, args.dataset, args.train_key, args.valid_key, progress=not args.quiet)
-            table = (f"Probe of {args.ckpt} on {args.dataset} (train: mask/{args.train_key}, scored: mask/{args.valid_key})"
-                     "\n\n" + format_probe(result))
+            result = probe(encoder, args.dataset, train_key, valid_key, progress=not args.quiet)
+            table = f"Probe of {args.ckpt} on {args.dataset} ({split})\n\n" + format_probe(result)
             with atomic_output(out) as tmp:
                 tmp.write_text(table + "\n")
     except (OSError, ValueError) as e:

@@ -407,6 +407,11 @@ def test_the_probe_sheet_and_info_outputs_are_checked_as_every_output_is(rendere
         with output_lock(out):
             line = refused(main, [*argv, "--out", str(out)], capsys, inputs, out)
             assert f"is being written by another run (pid {os.getpid()}" in line, (tool, line)
+    # A filter key asked for by name must exist: before, the probe quietly held out every tenth demo instead.
+    out = tmp_path / "probe.md"
+    line = refused(probe_landmarks.main, [*tools["probe"][1], "--out", str(out), "--valid-key", "vaild"], capsys,
+                   [rendered_lift_file, encoder_ckpt], out)
+    assert line.startswith(f"error: {rendered_lift_file}: 'mask/vaild': has no filter key 'vaild' (it has: ['train', 'valid'])")
     # The probe's default output, probe.md beside the checkpoint, is not overwritten either.
     probe_md = encoder_ckpt.with_name("probe.md")
     probe_md.write_text("an earlier probe")
