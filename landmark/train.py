@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+from collections.abc import Sequence
 from pathlib import Path
 
 import lightning as L
@@ -10,7 +11,7 @@ from lightning.pytorch.callbacks import ModelCheckpoint
 from lightning.pytorch.loggers import CSVLogger, TensorBoardLogger
 
 from landmark.callbacks import LandmarkPictures
-from landmark.checkpoints import CheckpointError, WeightsOnlyCheckpointIO
+from landmark.checkpoints import AtomicWeightsOnlyCheckpointIO, CheckpointError
 from landmark.config import load_config, save_config
 from landmark.datamodule import LandmarkDataModule
 from landmark.frames import FrameDataError, only_camera
@@ -67,8 +68,12 @@ def check_resume_matches(saved: dict, now: dict, last: Path, config: Path) -> No
                               f"rerun with --config {config} to resume it, or pass a new --out")
 
 
-def pretrain(cfg: dict, dataset: str | os.PathLike, out: str | os.PathLike, progress: bool = True) -> Path:
-    """Train (resuming from OUT/checkpoints/last.ckpt when present) and write OUT/landmarks.ckpt."""
+def pretrain(cfg: dict, dataset: str | os.PathLike, out: str | os.PathLike, progress: bool = True,
+             callbacks: Sequence[L.Callback] = ()) -> Path:
+    """Train (resuming from OUT/checkpoints/last.ckpt when present) and write OUT/landmarks.ckpt.
+
+    `callbacks` go before the run's own: e.g. the caller's stop at a step boundary on SIGINT/SIGTERM,
+    which saves OUT/checkpoints/last.ckpt first (scripts/pretrain_landmarks.py)."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     last = out / "checkpoints" / "last.ckpt"
@@ -85,9 +90,10 @@ def pretrain(cfg: dict, dataset: str | os.PathLike, out: str | os.PathLike, prog
     trainer = L.Trainer(
         max_steps=t["max_steps"], accelerator=t["accelerator"], devices=1, precision=t["precision"],
         gradient_clip_val=t["gradient_clip_val"], val_check_interval=t["val_every_steps"], check_val_every_n_epoch=None,
-        num_sanity_val_steps=0, logger=loggers, callbacks=[checkpoints, LandmarkPictures(out), *lightning_progress(progress)],
+        num_sanity_val_steps=0, logger=loggers,
+        callbacks=[*callbacks, checkpoints, LandmarkPictures(out), *lightning_progress(progress)],
         enable_progress_bar=progress, log_every_n_steps=min(50, t["val_every_steps"]), default_root_dir=out,
-        enable_model_summary=progress, plugins=[WeightsOnlyCheckpointIO("landmark resume checkpoint")],
+        enable_model_summary=progress, plugins=[AtomicWeightsOnlyCheckpointIO("landmark resume checkpoint")],
     )
     # Resuming reads last.ckpt weights-only (the plugin above), so a tampered file cannot run code.
     trainer.fit(module, datamodule=dm, ckpt_path=last if last.exists() else None, weights_only=True)
@@ -95,13 +101,6 @@ def pretrain(cfg: dict, dataset: str | os.PathLike, out: str | os.PathLike, prog
         raise FrameDataError(dataset, f"training stopped after {trainer.global_step} of {t['max_steps']} steps",
                              "give the training split more frames than data.batch_size")
     final = out / "landmarks.ckpt"
-    tmp = Path(str(final) + ".tmp")
-    try:
-        trainer.save_checkpoint(tmp)
-        os.replace(tmp, final)
-    except (OSError, RuntimeError) as e:  # a full or read-only disk: no half-written file left behind
-        tmp.unlink(missing_ok=True)
-        raise CheckpointError(final, f"could not be written ({type(e).__name__}: {str(e).splitlines()[0][:120]})",
-                              "free disk space or raise the file-size limit (ulimit -f), then rerun to resume") from None
+    trainer.save_checkpoint(final)  # whole or absent, as every checkpoint (AtomicWeightsOnlyCheckpointIO)
     return final
 
