@@ -26,8 +26,8 @@ if [ "$ENCODER" = train ]; then
 else
     [ -f "$OUT/frames.hdf5" ] || $PY scripts/render_images.py --dataset "$OUT/demos.hdf5" --out "$OUT/frames.hdf5" --landmark-ckpt "$ENCODER"
 fi
-$PY scripts/contact_sheet.py --dataset "$OUT/frames.hdf5" --out "$OUT/frames.png"
-$PY scripts/probe_landmarks.py --ckpt "$ENCODER" --dataset "$OUT/frames.hdf5" --out "$OUT/probe.md"
+[ -f "$OUT/frames.png" ] || $PY scripts/contact_sheet.py --dataset "$OUT/frames.hdf5" --out "$OUT/frames.png"
+[ -f "$OUT/probe.md" ] || $PY scripts/probe_landmarks.py --ckpt "$ENCODER" --dataset "$OUT/frames.hdf5" --out "$OUT/probe.md"
 [ -f "$OUT/encoded.hdf5" ] || $PY scripts/encode_landmarks.py --ckpt "$ENCODER" --dataset "$OUT/frames.hdf5" --out "$OUT/encoded.hdf5"
 $PY scripts/run_experiment.py --config configs/experiments/quickstart.yaml --out "$OUT/experiment" \
     --set "dataset=$OUT/encoded.hdf5" --set "landmark_ckpt=$ENCODER" --set "obs=$OBS"

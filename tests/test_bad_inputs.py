@@ -24,7 +24,19 @@ import pytest
 import torch
 
 from iris_common.files import lock_path, output_lock, partial_path
-from iris_vision.scripts import collect_demos, encode_landmarks, pretrain_landmarks, render_images, run_experiment, train_iris
+from iris_vision.scripts import (
+    camera_geometry,
+    collect_demos,
+    contact_sheet,
+    dataset_info,
+    encode_landmarks,
+    evaluate,
+    pretrain_landmarks,
+    probe_landmarks,
+    render_images,
+    run_experiment,
+    train_iris,
+)
 
 from conftest import ROOT, assert_same, contents, sha256
 from iris_helpers import write_lines
@@ -205,11 +217,131 @@ def test_frames_upside_down_or_float_are_refused_by_pretraining_and_encoding(ren
         line = refused(encode_landmarks.main, ["--ckpt", str(encoder_ckpt), "--dataset", str(bad), "--out", str(out),
                                                "--device", "cpu", "--quiet"], capsys, [bad], out)
         assert f"error: {bad}: {expected}" in line
+        # Encoding inside training (train_iris --landmark-ckpt): the same checks.
+        out = tmp_path / f"{bad.stem}_run"
+        line = refused(train_iris.main, ["--obs", "image", "--landmark-ckpt", str(encoder_ckpt), "--dataset", str(bad),
+                                         "--filter-key", "none", "--out", str(out), *TRAIN_TINY], capsys, [bad],
+                       out / "policy.ckpt")
+        assert f"error: {bad}: {expected}" in line
     # The encoder itself refuses float frames in 0-255, whichever path hands them over.
     from landmark import LandmarkEncoder
 
     with pytest.raises(ValueError, match="float frames with values up to 2"):
         LandmarkEncoder.load(encoder_ckpt)(torch.full((1, 128, 128, 3), 200.0))
+
+
+# --- a damaged chunk ---------------------------------------------------------------------------------
+def damage_chunk(path: Path, key: str, frame: int = 0) -> Path:
+    """Overwrite the middle of the compressed chunk holding row `frame` of `key` with zeros, as a bad
+    disk or an interrupted copy would: the file opens, and only reading that chunk fails."""
+    with h5py.File(path, "r") as f:
+        chunk = f[key].id.get_chunk_info_by_coord((frame,) + (0,) * (f[key].ndim - 1))
+    with open(path, "r+b") as fh:
+        fh.seek(chunk.byte_offset + chunk.size // 2)
+        fh.write(bytes(64))
+    return path
+
+
+def compressed(f: h5py.File, key: str) -> None:
+    """Store `key` chunked and gzip'd (as robomimic's --compress does), so that it has chunks to damage."""
+    value = f[key][()]
+    del f[key]
+    f.create_dataset(key, data=value, chunks=(1, *value.shape[1:]), compression="gzip")
+
+
+def test_a_damaged_chunk_is_named_by_every_tool_that_reads_it(rendered_lift_file, encoder_ckpt, lines, tmp_path, capsys):
+    """Frames: every tool that reads them (or, rendering, copies them on) names file, demo and key, and
+    says the file is damaged; the first frame (the orientation check's) and a later one alike."""
+    for demo, frame in (("demo_0", 0), ("demo_1", 5)):
+        key = f"data/{demo}/obs/frontview_image"
+        bad = damage_chunk(Path(shutil.copy(rendered_lift_file, tmp_path / f"bad_{demo}.hdf5")), key, frame)
+        expected = f"error: {bad}: {demo}: 'obs/frontview_image': cannot be read ("
+        fix = "; fix: the file is damaged: re-render it (scripts/render_images.py), or copy it again"
+        tiny = flags([*LANDMARK_TINY, "data.image_size=128"])
+        runs = {
+            "pretrain": (pretrain_landmarks.main, ["--dataset", str(bad), "--out", str(tmp_path / f"l_{demo}"), "--quiet", *tiny],
+                         tmp_path / f"l_{demo}" / "landmarks.ckpt"),
+            "encode": (encode_landmarks.main, ["--ckpt", str(encoder_ckpt), "--dataset", str(bad), "--out",
+                                               str(tmp_path / f"e_{demo}.hdf5"), "--device", "cpu", "--quiet"],
+                       tmp_path / f"e_{demo}.hdf5"),
+            "probe": (probe_landmarks.main, ["--ckpt", str(encoder_ckpt), "--dataset", str(bad), "--out",
+                                             str(tmp_path / f"p_{demo}.md"), "--quiet"], tmp_path / f"p_{demo}.md"),
+            "train": (train_iris.main, ["--obs", "image", "--landmark-ckpt", str(encoder_ckpt), "--dataset", str(bad),
+                                        "--filter-key", "none", "--out", str(tmp_path / f"t_{demo}"), *TRAIN_TINY],
+                      tmp_path / f"t_{demo}" / "policy.ckpt"),
+            # Another camera's frames: the damaged ones would be copied into the output as they are.
+            "render": (render_images.main, ["--dataset", str(bad), "--out", str(tmp_path / f"r_{demo}.hdf5"), "--camera",
+                                            "agentview", "--size", "32", "--workers", "1", "--quiet"],
+                       tmp_path / f"r_{demo}.hdf5"),
+        }
+        if frame == 0:  # the sheet shows first, middle and last frames
+            runs["contact sheet"] = (contact_sheet.main, ["--dataset", str(bad), "--out", str(tmp_path / "sheet.png")],
+                                     tmp_path / "sheet.png")
+        for tool, (main, argv, final) in runs.items():
+            line = refused(main, argv, capsys, [bad, encoder_ckpt], final)
+            assert line.startswith(expected) and line.endswith(fix), (tool, line)
+
+    # Any other array, where a file stores it compressed: named by the checks every tool's reader runs.
+    bad = edited(lines, tmp_path / "lowdim.hdf5", lambda f: compressed(f, "data/demo_1/obs/agent_pos"))
+    damage_chunk(bad, "data/demo_1/obs/agent_pos", 3)
+    expected = f"error: {bad}: demo_1: 'obs/agent_pos': cannot be read ("
+    fix = "; fix: the file is damaged: re-create it, or copy it again"
+    for tool, (main, argv, final) in {
+        "train": (train_iris.main, ["--dataset", str(bad), "--out", str(tmp_path / "t_lowdim"), *TRAIN_TINY],
+                  tmp_path / "t_lowdim" / "policy.ckpt"),
+        "info": (dataset_info.main, ["--dataset", str(bad), "--out-dir", str(tmp_path / "info")],
+                 tmp_path / "info" / "lowdim_lengths.png"),
+    }.items():
+        line = refused(main, argv, capsys, [bad], final)
+        assert line.startswith(expected) and line.endswith(fix), (tool, line)
+
+
+def test_camera_geometry_reads_its_dataset_as_every_tool_does(random_lift_file, tmp_path, capsys):
+    """The diagnostic script opens its file through the same checks: a missing file or NaN states are one line."""
+    missing = tmp_path / "nosuch.hdf5"
+    assert refused(camera_geometry.main, ["--dataset", str(missing)], capsys, [], None) == \
+        f"error: {missing}: no such file; fix: check the path"
+
+    def poison(f: h5py.File) -> None:
+        states = f["data/demo_1/states"][()]
+        states[2, 3] = np.nan
+        replace(f, "data/demo_1/states", states)
+
+    bad = edited(random_lift_file, tmp_path / "nan.hdf5", poison)
+    line = refused(camera_geometry.main, ["--dataset", str(bad)], capsys, [bad], None)
+    assert line.startswith(f"error: {bad}: demo_1: 'states': contains NaN or inf (first at step 2)")
+
+
+# Runs a script's main with a SIGTERM sent to itself from inside the work (`lib.<function>`, patched).
+SIGNALLED = """
+import os, signal, sys
+import importlib
+script, lib = importlib.import_module({script!r}), importlib.import_module({lib!r})
+real = getattr(lib, {function!r})
+def signalled(*args, **kwargs):
+    os.kill(os.getpid(), signal.SIGTERM)
+    return real(*args, **kwargs)
+setattr(lib, {function!r}, signalled)
+sys.exit(script.main(sys.argv[1:]))
+"""
+
+
+def test_sigterm_mid_encoding_or_probing_exits_143_leaving_nothing_half_written(rendered_lift_file, encoder_ckpt, tmp_path):
+    """The single-process tools that take minutes on a real dataset: SIGTERM ends them with status 143
+    and one line, with no OUT, no OUT.partial and no OUT.lock left (before: killed outright, both left)."""
+    runs = {"encode": ("iris_vision.scripts.encode_landmarks", "iris_vision.datasets.encode_landmarks", "_encode",
+                       tmp_path / "encoded.hdf5",
+                       ["--ckpt", str(encoder_ckpt), "--dataset", str(rendered_lift_file), "--device", "cpu", "--quiet"]),
+            "probe": ("iris_vision.scripts.probe_landmarks", "iris_vision.eval.landmark_probe", "probe_targets",
+                      tmp_path / "probe.md",
+                      ["--ckpt", str(encoder_ckpt), "--dataset", str(rendered_lift_file), "--quiet"])}
+    for tool, (script, lib, function, out, argv) in runs.items():
+        code = SIGNALLED.format(script=script, lib=lib, function=function)
+        result = subprocess.run([sys.executable, "-c", code, *argv, "--out", str(out)], capture_output=True, text=True,
+                                timeout=300, env={**os.environ, "OMP_NUM_THREADS": "1"})
+        assert result.returncode == 143, (tool, result.returncode, result.stderr[-2000:])
+        assert "interrupted by SIGTERM" in result.stderr and "Traceback" not in result.stderr, result.stderr
+        assert not out.exists() and not partial_path(out).exists() and not lock_path(out).exists(), tool
 
 
 # --- outputs: never overwritten, never shared, never left half-written -------------------------------
@@ -254,6 +386,99 @@ def test_outputs_are_never_overwritten_shared_or_left_half_written(random_lift_f
     assert "over the file-size limit of 0.3 MB" in line and "ulimit -f" in line
     assert not limited.exists() and not partial_path(limited).exists()
     assert not [p for p in tmp_path.rglob("*") if p.name.endswith((".tmp", ".partial"))]
+
+
+def test_the_probe_sheet_and_info_outputs_are_checked_as_every_output_is(rendered_lift_file, encoder_ckpt, tmp_path, capsys):
+    """probe_landmarks --out, contact_sheet --out and dataset_info --out-dir: refused before any work when
+    they name an existing file, a directory or an input, or are being written by another run; a disk
+    that takes no more is one line, with no .partial left."""
+    existing = tmp_path / "existing.md"
+    existing.write_text("an earlier result")
+    tools = {
+        "probe": (probe_landmarks.main, ["--ckpt", str(encoder_ckpt), "--dataset", str(rendered_lift_file), "--quiet"],
+                  [rendered_lift_file, encoder_ckpt]),
+        "sheet": (contact_sheet.main, ["--dataset", str(rendered_lift_file)], [rendered_lift_file]),
+    }
+    for tool, (main, argv, inputs) in tools.items():
+        line = refused(main, [*argv, "--out", str(existing)], capsys, [*inputs, existing], None)
+        assert f"error: {existing}: already exists" in line, (tool, line)
+        line = refused(main, [*argv, "--out", str(tmp_path)], capsys, inputs, None)
+        assert f"error: {tmp_path}: is a directory" in line, (tool, line)
+        for source in inputs:
+            line = refused(main, [*argv, "--out", str(source)], capsys, inputs, None)
+            assert "is also an input of this command" in line, (tool, line)
+        out = tmp_path / f"{tool}.out"
+        with output_lock(out):
+            line = refused(main, [*argv, "--out", str(out)], capsys, inputs, out)
+            assert f"is being written by another run (pid {os.getpid()}" in line, (tool, line)
+    # A filter key asked for by name must exist: before, the probe quietly held out every tenth demo instead.
+    out = tmp_path / "probe.md"
+    line = refused(probe_landmarks.main, [*tools["probe"][1], "--out", str(out), "--valid-key", "vaild"], capsys,
+                   [rendered_lift_file, encoder_ckpt], out)
+    assert line.startswith(f"error: {rendered_lift_file}: 'mask/vaild': has no filter key 'vaild' (it has: ['train', 'valid'])")
+    # The probe's default output, probe.md beside the checkpoint, is not overwritten either.
+    probe_md = encoder_ckpt.with_name("probe.md")
+    probe_md.write_text("an earlier probe")
+    try:
+        line = refused(probe_landmarks.main, tools["probe"][1], capsys, [rendered_lift_file, encoder_ckpt, probe_md], None)
+        assert f"error: {probe_md}: already exists" in line
+    finally:
+        probe_md.unlink()
+    line = refused(dataset_info.main, ["--dataset", str(rendered_lift_file), "--out-dir", str(existing)], capsys,
+                   [rendered_lift_file, existing], None)
+    assert f"error: {existing}: is a file, and --out names a run directory here" in line
+
+    # A disk that takes no more: here a file-size limit of 10 kB, in a process of its own.
+    sheet = tmp_path / "sheet.png"
+    result = subprocess.run([sys.executable, str(ROOT / "scripts" / "contact_sheet.py"), "--dataset", str(rendered_lift_file),
+                             "--out", str(sheet)], capture_output=True, text=True, timeout=300,
+                            preexec_fn=lambda: resource.setrlimit(resource.RLIMIT_FSIZE, (10_000, 10_000)))
+    assert result.returncode == 2, result.stderr
+    assert f"error: {sheet}: could not be written: File too large" in error_line(result.stderr)
+    assert not sheet.exists() and not partial_path(sheet).exists()
+
+
+def test_evaluations_and_experiments_are_written_by_one_run_at_a_time(lines, tmp_path, capsys):
+    """evaluate.py --out and run_experiment.py --out as every other output: a second run stops at once,
+    naming the first's pid; a file where a directory is meant is refused before any work."""
+    run = tmp_path / "run"
+    assert train_iris.main(["--dataset", str(lines), "--out", str(run), *TRAIN_TINY]) == 0
+    policy = run / "policy.ckpt"
+    out = tmp_path / "eval"
+    argv = ["--ckpt", str(policy), "--episodes", "1", "--workers", "0", "--quiet", "--out", str(out)]
+    with output_lock(out):
+        line = refused(evaluate.main, argv, capsys, [policy], out / "metrics.json")
+        assert f"error: {out}: is being written by another run (pid {os.getpid()}" in line
+    config = tmp_path / "experiment.yaml"
+    config.write_text(f"name: one\ndataset: {lines}\nalgos: [bc]\nseeds: [0]\nsubsets: [train]\n")
+    exp = tmp_path / "exp"
+    with output_lock(exp):
+        line = refused(run_experiment.main, ["--config", str(config), "--out", str(exp), "--quiet"], capsys, [lines],
+                       exp / "report.md")
+        assert f"error: {exp}: is being written by another run (pid {os.getpid()}" in line
+    assert not (exp / "experiment.yaml").exists()  # refused before anything was written
+    line = refused(run_experiment.main, ["--config", str(config), "--out", str(policy), "--quiet"], capsys, [lines, policy],
+                   None)
+    assert f"error: {policy}: is a file, and --out names a run directory here" in line
+
+
+def test_a_disk_that_refuses_a_pretraining_checkpoint_leaves_no_half_written_one(tmp_path):
+    """Pretraining's checkpoints are written under a temporary name: a file-size limit (a full disk alike)
+    that stops one is one line naming it and the fix, with no truncated step_*.ckpt or last.ckpt (which
+    the rerun would refuse to resume from) and no .partial; the rerun without the limit then trains."""
+    frames = frames_file(tmp_path / "frames.hdf5")
+    out = tmp_path / "landmarks"
+    argv = [sys.executable, str(ROOT / "scripts" / "pretrain_landmarks.py"), "--dataset", str(frames), "--out", str(out),
+            "--quiet", *flags(LANDMARK_TINY)]
+    # 100 kB: the config, logs and pictures fit, a checkpoint (about 0.5 MB) does not.
+    result = subprocess.run(argv, capture_output=True, text=True, timeout=300, env={**os.environ, "OMP_NUM_THREADS": "1"},
+                            preexec_fn=lambda: resource.setrlimit(resource.RLIMIT_FSIZE, (100_000, 100_000)))
+    assert result.returncode == 2, result.stderr
+    line = error_line(result.stderr)
+    assert line.startswith(f"error: {out / 'checkpoints'}/") and "could not be written" in line and "ulimit -f" in line, line
+    assert not list(out.rglob("*.ckpt")) and not [p for p in out.rglob("*") if p.name.endswith((".tmp", ".partial"))]
+    assert pretrain_landmarks.main(argv[2:]) == 0
+    assert torch.load(out / "landmarks.ckpt", weights_only=True)["global_step"] == 2
 
 
 # --- resuming pretraining on something else ----------------------------------------------------------
@@ -306,6 +531,20 @@ def test_nonsense_command_line_values_are_refused(lines, tmp_path, capsys):
     line = refused(train_iris.main, ["--dataset", str(lines), "--out", str(tmp_path / "run"), "--max-steps", "0"], capsys,
                    [lines], tmp_path / "run" / "policy.ckpt")
     assert line.startswith("error: --max-steps 0: must be at least 1")
+    # Config values by --set: a batch of 0 trained to exit 0 on no data; pretraining's was a traceback.
+    line = refused(train_iris.main, ["--dataset", str(lines), "--out", str(tmp_path / "run"), *TRAIN_TINY, "--set",
+                                     "train.batch_size=0"], capsys, [lines], tmp_path / "run" / "policy.ckpt")
+    assert line.startswith("error: train.batch_size 0: must be a whole number, at least 1; fix: pass --set train.batch_size=N")
+    frames = frames_file(tmp_path / "frames.hdf5")
+    for setting in ("data.batch_size=0", "trainer.val_every_steps=-1"):
+        line = refused(pretrain_landmarks.main, ["--dataset", str(frames), "--out", str(tmp_path / "landmarks"), "--quiet",
+                                                 *flags([*LANDMARK_TINY, setting])], capsys, [frames],
+                       tmp_path / "landmarks" / "landmarks.ckpt")
+        assert line.startswith(f"error: {setting.replace('=', ' ')}: must be a whole number"), line
+    for flag in ("--demos", "--per-demo"):
+        line = refused(contact_sheet.main, ["--dataset", str(frames), "--out", str(tmp_path / "sheet.png"), flag, "0"],
+                       capsys, [frames], tmp_path / "sheet.png")
+        assert line.startswith(f"error: {flag} 0: must be at least 1")
     config = tmp_path / "experiment.yaml"
     config.write_text(f"name: typo\ndataset: {lines}\nalgos: [iris, irs]\nseeds: [0]\nsubsets: [train]\n")
     line = refused(run_experiment.main, ["--config", str(config), "--out", str(tmp_path / "exp"), "--quiet"], capsys, [lines],

@@ -21,7 +21,7 @@ import h5py
 import numpy as np
 
 from iris_common.files import atomic_output
-from iris_common.hdf5 import DatasetError, demo_sort_key
+from iris_common.hdf5 import DatasetError, check_readable, damaged, demo_sort_key, read  # noqa: F401  (the readers of iris_vision import them from here)
 
 log = logging.getLogger(__name__)
 
@@ -85,13 +85,13 @@ def read_demo(f: h5py.File, name: str, load_images: bool = True) -> Demo:
     def group(key: str) -> dict[str, np.ndarray] | None:
         if key not in g:
             return None
-        return {k: g[key][k][()] for k in g[key] if load_images or g[key][k].dtype != np.uint8}
+        return {k: read(g[key][k]) for k in g[key] if load_images or g[key][k].dtype != np.uint8}
 
     return Demo(
-        actions=g["actions"][()],
-        rewards=g["rewards"][()] if "rewards" in g else np.zeros(len(g["actions"])),
-        dones=g["dones"][()] if "dones" in g else np.zeros(len(g["actions"]), dtype=np.int64),
-        states=g["states"][()] if "states" in g else None,
+        actions=read(g["actions"]),
+        rewards=read(g["rewards"]) if "rewards" in g else np.zeros(len(g["actions"])),
+        dones=read(g["dones"]) if "dones" in g else np.zeros(len(g["actions"]), dtype=np.int64),
+        states=read(g["states"]) if "states" in g else None,
         obs=group("obs") or {},
         next_obs=group("next_obs"),
         model_file=g.attrs.get("model_file"),
@@ -212,7 +212,7 @@ def _validate_demo(g, path, name, require_states, require_model, image_keys, ima
             continue
         ds = g[key]
         if ds.dtype.kind == "f" and ds.ndim < 4:  # 4-D floats are images, refused below and by the frame readers
-            values = ds[()]
+            values = read(ds)
             if not np.isfinite(values).all():
                 bad_row = int(np.argwhere(~np.isfinite(values.reshape(len(values), -1)))[0, 0])
                 raise DatasetError(path, f"contains NaN or inf (first at step {bad_row})",

@@ -26,6 +26,7 @@ from iris_common.files import check_new_output, file_sha256, output_lock
 from iris_vision import interrupts
 from iris_vision.algos import PolicyModule, algo_class
 from iris_vision.algos.base import check_encoder_blob
+from iris_vision.cli import config_below_minimum
 from iris_vision.data.checks import check_action_width, check_frames_upright
 from iris_vision.data.observations import IMAGE_MODES, ObsSpec
 from iris_vision.data.robomimic_hdf5 import DatasetError, open_dataset
@@ -89,6 +90,10 @@ def train(cfg: dict, dataset: str | os.PathLike, out: str | os.PathLike, obs_mod
     meanwhile so that a second run on the same directory stops at once. With train.eval_every > 0,
     `evaluate(checkpoint path) -> metrics` scores the periodic checkpoints (eval.evaluate.rollout_evaluator
     is the closed-loop one); training knows no evaluator of its own."""
+    bad = config_below_minimum(cfg, {"train.batch_size": 1, "train.max_steps": 1, "train.ckpt_every": 1, "train.log_every": 1,
+                                     "train.eval_every": 0, "train.num_threads": 1})
+    if bad:
+        raise ValueError(bad)
     if int(cfg["train"]["eval_every"]) > 0 and evaluate is None:
         raise ValueError(f"train.eval_every is {cfg['train']['eval_every']}, and no evaluate= function scores the checkpoints; "
                          "pass one (e.g. iris_vision.eval.evaluate.rollout_evaluator(cfg)), or set train.eval_every=0")
