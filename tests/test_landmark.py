@@ -273,7 +273,7 @@ def test_a_signal_stops_pretraining_at_a_step_its_rerun_resumes(tmp_path, signum
     assert torch.load(out / "checkpoints" / "step_000002.ckpt", weights_only=True)["global_step"] == 2
     assert not (tmp_path / "landmarks.lock").exists()
     assert not [p for p in out.rglob("*") if p.name.endswith((".tmp", ".partial"))]
-    import pretrain_landmarks
+    from iris_vision.scripts import pretrain_landmarks
 
     assert pretrain_landmarks.main([*argv, "--max-steps", str(step + 2)]) == 0
     assert torch.load(out / "landmarks.ckpt", weights_only=True)["global_step"] == step + 2
