@@ -12,14 +12,14 @@ TINY = {  # small networks: every algorithm trains in a second or two
     "bc_rnn": {"horizon": 4, "actor": {"lstm_hidden": 32, "lstm_layers": 1, "lr": 3e-3}},
     "bcq": {"actor": {"hidden": [32], "action_samples": 8}, "action_vae": {"hidden": [32, 32], "lr": 3e-3},
             "critic": {"hidden": [32, 32], "target_action_samples": 4, "lr": 3e-3}},
-    "iris": {"horizon": 4, "actor": {"lstm_hidden": 32, "lstm_layers": 1, "lr": 3e-3},
+    "iris": {"horizon": 4, "actor": {"lstm_hidden": 32, "lstm_layers": 1, "mlp": [], "lr": 3e-3},
              "goal": {"latent_dim": 2, "hidden": [32, 32], "lr": 3e-3, "num_samples": 6},
              "action_vae": {"hidden": [32, 32], "lr": 3e-3},
              "critic": {"hidden": [32, 32], "target_action_samples": 4, "value_action_samples": 4, "lr": 3e-3,
                         "n_step": 6}},  # longer than the horizon: windows of 6, low level on the first 4
-    "iris_no_q": {"horizon": 4, "actor": {"lstm_hidden": 32, "lstm_layers": 1, "lr": 3e-3},
+    "iris_no_q": {"horizon": 4, "actor": {"lstm_hidden": 32, "lstm_layers": 1, "mlp": [], "lr": 3e-3},
                   "goal": {"latent_dim": 2, "hidden": [32, 32], "lr": 3e-3}},
-    "iris_no_goal_vae": {"horizon": 4, "actor": {"lstm_hidden": 32, "lstm_layers": 1, "lr": 3e-3},
+    "iris_no_goal_vae": {"horizon": 4, "actor": {"lstm_hidden": 32, "lstm_layers": 1, "mlp": [], "lr": 3e-3},
                          "goal": {"hidden": [32, 32], "lr": 3e-3}},
 }
 

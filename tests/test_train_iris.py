@@ -16,7 +16,7 @@ from iris_helpers import tiny_config, write_lines
 
 SMALL = ["--set", "train.batch_size=16", "--set", "train.log_every=5", "--set", "train.precision=32-true", "--set", "train.ckpt_every=5",
          "--set", "algo.actor.lstm_hidden=16", "--set", "algo.actor.lstm_layers=1", "--set", "algo.goal.hidden=[16]",
-         "--set", "algo.horizon=4", "--quiet"]
+         "--set", "algo.actor.mlp=[]", "--set", "algo.horizon=4", "--quiet"]
 
 
 @pytest.fixture(scope="module")

@@ -6,7 +6,7 @@ train:
   batch_size: 100
 algos:
   iris:
-    actor: {lstm_hidden: 128, lstm_layers: 2, lr: 1.0e-3}
+    actor: {lstm_hidden: 128, lstm_layers: 2, mlp: [], lr: 1.0e-3}  # mlp []: the linear head after the LSTM, as before
     goal: {latent_dim: 8, hidden: [256, 256], lr: 1.0e-3, num_samples: 50, residual: true}
     action_vae: {hidden: [256, 256]}
     # 10-step backups and a faster target: with 1-step ones (tau 0.005) V(s) after 3000 steps was noise
@@ -15,7 +15,7 @@ algos:
   bc_rnn:
     actor: {lstm_hidden: 128, lstm_layers: 2, lr: 1.0e-3}
   iris_no_q:              # IRIS's goal cVAE and actor, without the value
-    actor: {lstm_hidden: 128, lstm_layers: 2, lr: 1.0e-3}
+    actor: {lstm_hidden: 128, lstm_layers: 2, mlp: [], lr: 1.0e-3}
     goal: {latent_dim: 8, hidden: [256, 256], lr: 1.0e-3, residual: true}
   bcq:                    # IRIS's critic settings, so the state rows compare the algorithms, not the backups
     actor: {hidden: [256, 256]}

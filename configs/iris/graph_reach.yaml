@@ -23,7 +23,7 @@ algos:
       tau: 0.05
       n_step: 50          # 50-step backups: ~30 of them cross the fastest route (1-step ones did not converge in 8k steps)
   iris:
-    actor: {lstm_hidden: 128, lstm_layers: 2, lr: 1.0e-3}
+    actor: &small_actor {lstm_hidden: 128, lstm_layers: 2, mlp: [], lr: 1.0e-3}  # mlp []: the linear head, as trained
     # beta 0.05: at beta 1 the cVAE's goals collapsed to the mean speed (spread +-0.05 of full speed),
     # leaving the value nothing faster to choose
     goal:
@@ -34,8 +34,8 @@ algos:
       <<: *critic
       value_action_samples: 20
   iris_no_q:
-    actor: {lstm_hidden: 128, lstm_layers: 2, lr: 1.0e-3}
+    actor: *small_actor
     goal: *goal           # the same cVAE as IRIS; only the value selection is gone
   iris_no_goal_vae:
-    actor: {lstm_hidden: 128, lstm_layers: 2, lr: 1.0e-3}
+    actor: *small_actor
     goal: {hidden: [256, 256], lr: 1.0e-3, residual: true}

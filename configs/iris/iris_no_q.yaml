@@ -4,10 +4,11 @@ algo:
   actor:
     lstm_hidden: 400
     lstm_layers: 2
+    mlp: [1024, 1024]     # the same low level as iris.yaml (robomimic's RNN actor)
     lr: 1.0e-4
   goal:
     latent_dim: 16
-    hidden: [1024, 1024]
+    hidden: [300, 400]    # as iris.yaml (robomimic's goal networks: vae layer dims / ae.planner_layer_dims)
     beta: 1.0
     residual: false
     lr: 1.0e-4

@@ -33,7 +33,7 @@ class IRIS(PolicyModule):
     def __init__(self, algo: dict, spec: dict, action_dim: int, env_args: dict):
         super().__init__(algo, spec, action_dim, env_args)
         d, a, g = self.spec.dim, algo["actor"], algo["goal"]
-        self.actor = LSTMActor(2 * d, action_dim, a["lstm_hidden"], a["lstm_layers"])
+        self.actor = LSTMActor(2 * d, action_dim, a["lstm_hidden"], a["lstm_layers"], a.get("mlp") or ())
         self.goals = CVAE(d, d, g["latent_dim"], g["hidden"]) if self.goal_vae else mlp(d, g["hidden"], d)
         self.value = ActionValue(d, action_dim, algo) if self.use_value else None
         self.residual = bool(g.get("residual", False))

@@ -53,12 +53,15 @@ class CVAE(nn.Module):
 
 
 class LSTMActor(nn.Module):
-    """a_t = head(LSTM([s_t, cond])): cond is the goal for IRIS's low level, nothing for BC-RNN."""
+    """a_t = head(LSTM([s_t, cond])): cond is the goal for IRIS's low level, nothing for BC-RNN.
 
-    def __init__(self, in_dim: int, action_dim: int, hidden: int, layers: int):
+    `mlp_hidden`: ReLU layers between the LSTM and the output layer (robomimic's RNN actor: (1024, 1024));
+    empty, the head is the single linear layer it always was (same parameters, same state-dict keys)."""
+
+    def __init__(self, in_dim: int, action_dim: int, hidden: int, layers: int, mlp_hidden: list[int] | tuple = ()):
         super().__init__()
         self.lstm = nn.LSTM(in_dim, hidden, num_layers=layers, batch_first=True)
-        self.head = nn.Linear(hidden, action_dim)
+        self.head = mlp(hidden, list(mlp_hidden), action_dim) if mlp_hidden else nn.Linear(hidden, action_dim)
 
     def forward(self, x: torch.Tensor, state: tuple[torch.Tensor, torch.Tensor] | None = None):
         """x (B, T, in_dim) -> actions (B, T, A), new (h, c)."""
