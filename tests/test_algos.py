@@ -85,13 +85,12 @@ def test_training_step_updates_target_by_tau(lines, tmp_path):
 def test_terminal_transitions_are_not_bootstrapped():
     cfg = tiny_config("iris")["algo"]
     value = ActionValue(2, 2, cfg)
-    last = value.critics.target[0][-1]
-    for net in value.critics.target:
-        nn.init.zeros_(net[-1].weight)
-        nn.init.constant_(net[-1].bias, 50.0)  # Q' = 50 everywhere
+    target = value.critics.target  # the ensemble's stacked layers: weights[l] (num, in, out), biases[l] (num, 1, out)
+    nn.init.zeros_(target.weights[-1])
+    nn.init.constant_(target.biases[-1], 50.0)  # Q' = 50 everywhere, in every critic
     tr = {"obs": torch.zeros(2, 2), "action": torch.zeros(2, 2), "next_obs": torch.ones(2, 2),
           "return": torch.tensor([1.0, 0.0]), "discount": torch.tensor([0.0, 0.9])}
-    assert last.bias.item() == 50.0
+    assert (target.biases[-1] == 50.0).all()
     torch.testing.assert_close(value.td_target(tr), torch.tensor([1.0, 45.0]))
 
 
@@ -104,16 +103,16 @@ class _TwoRegions(nn.Module):
 
 
 class _QFirstDim(nn.Module):
-    """Q(s, a) = -(s_0 - 1)^2 + tiny action term: the region near s_0 = +1 is worth more."""
+    """Two critics, both Q(s, a) = -(s_0 - 1)^2 + tiny action term: the region near s_0 = +1 is worth more."""
 
     def forward(self, x):
-        return -(x[..., :1] - 1.0) ** 2 + 1e-3 * x[..., 2:3]
+        return (-(x[..., :1] - 1.0) ** 2 + 1e-3 * x[..., 2:3]).unsqueeze(0).expand(2, *x.shape[:-1], 1)
 
 
 def test_goal_selection_picks_the_higher_valued_region(lines, tmp_path):
     model = train(tiny_config("iris", max_steps=1), lines, tmp_path / "run", progress=False)
     model.goals.decoder = _TwoRegions()
-    model.value.critics.online = nn.ModuleList([_QFirstDim(), _QFirstDim()])
+    model.value.critics.online = _QFirstDim()
     model.cfg["goal"]["num_samples"] = 16
     torch.manual_seed(0)
     obs = torch.zeros(64, 2)

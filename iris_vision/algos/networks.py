@@ -69,19 +69,63 @@ class LSTMActor(nn.Module):
         return self.head(out), state
 
 
+class EnsembleMLP(nn.Module):
+    """`num` MLPs of one shape on the same input, as stacked weights: one batched matmul (baddbmm) per
+    layer for the whole ensemble instead of one matmul per member. x (..., in) -> (num, ..., out).
+
+    Initialised from `num` separate mlp()s built in turn, so a seed gives the same weights (and
+    leaves the RNG where) the ModuleList of MLPs it replaces did. weights[l]: (num, in, out),
+    biases[l]: (num, 1, out)."""
+
+    def __init__(self, in_dim: int, hidden: list[int], out_dim: int, num: int):
+        super().__init__()
+        linears = [[m for m in mlp(in_dim, hidden, out_dim) if isinstance(m, nn.Linear)] for _ in range(num)]
+        depth = len(hidden) + 1
+        self.num = num
+        self.weights = nn.ParameterList(nn.Parameter(torch.stack([net[i].weight.detach().t() for net in linears]).contiguous())
+                                        for i in range(depth))
+        self.biases = nn.ParameterList(nn.Parameter(torch.stack([net[i].bias.detach() for net in linears]).unsqueeze(1))
+                                       for i in range(depth))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        lead = x.shape[:-1]
+        h = x.reshape(1, -1, x.shape[-1]).expand(self.num, -1, -1)
+        for i, (w, b) in enumerate(zip(self.weights, self.biases)):
+            h = torch.baddbmm(b, h, w)
+            if i < len(self.weights) - 1:
+                h = torch.relu(h)
+        return h.reshape(self.num, *lead, h.shape[-1])
+
+    def _load_from_state_dict(self, state_dict, prefix, *args, **kwargs):
+        legacy_to_stacked(state_dict, prefix, self.num, len(self.weights))
+        super()._load_from_state_dict(state_dict, prefix, *args, **kwargs)
+
+
+def legacy_to_stacked(state_dict: dict, prefix: str, num: int, depth: int) -> None:
+    """Checkpoints written before the stacked ensemble hold `<prefix><k>.<2 l>.weight` / `.bias` per
+    member (a ModuleList of nn.Sequential MLPs); stack them in place into `<prefix>weights.<l>` /
+    `<prefix>biases.<l>`, so those checkpoints load into EnsembleMLP unchanged in value."""
+    if f"{prefix}0.0.weight" not in state_dict:
+        return
+    for layer in range(depth):
+        ws = [state_dict.pop(f"{prefix}{k}.{2 * layer}.weight") for k in range(num)]
+        bs = [state_dict.pop(f"{prefix}{k}.{2 * layer}.bias") for k in range(num)]
+        state_dict[f"{prefix}weights.{layer}"] = torch.stack([w.t() for w in ws]).contiguous()
+        state_dict[f"{prefix}biases.{layer}"] = torch.stack(bs).unsqueeze(1)
+
+
 class Critics(nn.Module):
-    """An ensemble of Q(s, a) MLPs with a Polyak-averaged target copy."""
+    """An ensemble of Q(s, a) MLPs (stacked, one batched matmul per layer) with a Polyak-averaged target copy."""
 
     def __init__(self, obs_dim: int, action_dim: int, hidden: list[int], num: int):
         super().__init__()
-        self.online = nn.ModuleList(mlp(obs_dim + action_dim, hidden, 1) for _ in range(num))
+        self.online = EnsembleMLP(obs_dim + action_dim, hidden, 1, num)
         self.target = copy.deepcopy(self.online)
         self.target.requires_grad_(False)
 
     @staticmethod
-    def _q(nets: nn.ModuleList, obs: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
-        x = torch.cat([obs, action], dim=-1)
-        return torch.stack([net(x).squeeze(-1) for net in nets], dim=0).float()  # (num, ...)
+    def _q(nets: EnsembleMLP, obs: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+        return nets(torch.cat([obs, action], dim=-1)).squeeze(-1).float()  # (num, ...)
 
     def q(self, obs: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
         return self._q(self.online, obs, action)
@@ -96,5 +140,4 @@ class Critics(nn.Module):
 
     @torch.no_grad()
     def update_target(self, tau: float) -> None:
-        for p_t, p in zip(self.target.parameters(), self.online.parameters()):
-            p_t.lerp_(p, tau)
+        torch._foreach_lerp_(list(self.target.parameters()), list(self.online.parameters()), tau)
