@@ -79,9 +79,13 @@ def close(a, b, rel: float, floor: float = 1e-3) -> bool:
 
 @pytest.mark.parametrize("algo", ["iris", "bcq"])
 def test_losses_are_those_of_the_code_before_the_levers(algo, lines, one_thread):
-    """Stacked critic ensemble (one baddbmm per layer) and foreach target update."""
+    """Stacked critic ensemble (one baddbmm per layer), foreach target update and fused Adam together."""
     got = losses(algo, lines)
     assert close(got, BEFORE[algo], rel=1e-4, floor=0.01), got  # the reference is rounded to 6 decimals
+
+
+def test_fused_adam_gives_the_per_tensor_loop_s_losses(lines, one_thread):
+    assert close(losses("iris", lines, fused_adam=True), losses("iris", lines, fused_adam=False), rel=1e-5)
 
 
 def test_stacked_ensemble_is_the_per_critic_mlps_and_loads_their_checkpoints():

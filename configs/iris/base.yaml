@@ -18,3 +18,5 @@ rollout:                  # the built-in evaluator used when train.eval_every > 
   horizon: 400
   num_envs: 10            # episodes stepped together (policy calls batched across them)
   seed: 5000              # episode i uses seed + i; selection seeds, disjoint from the test's 1000+ (configs/eval.yaml)
+algo:                     # speed settings every algorithm reads (they change what is learnt by float rounding only)
+  fused_adam: true        # one fused Adam kernel per parameter group (false: torch's per-tensor loop)

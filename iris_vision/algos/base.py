@@ -78,7 +78,9 @@ class PolicyModule(L.LightningModule):
 
     def configure_optimizers(self):
         groups = [{"params": list(m.parameters()), "lr": float(lr)} for m, lr in self.param_groups()]
-        return torch.optim.Adam(groups)
+        # fused: one kernel per parameter group instead of ~10 small ops per tensor (the per-tensor
+        # loop took ~20 % of an IRIS step at robomimic's sizes); the same update to float rounding.
+        return torch.optim.Adam(groups, fused=bool(self.cfg.get("fused_adam", True)))
 
     def optimize(self, loss: torch.Tensor) -> None:
         opt = self.optimizers()
