@@ -36,6 +36,7 @@ BEFORE = {  # KEYS per step, from the code before the levers
             [0.946411, 0.109688, 0.043019, 0.817396, -0.05606],
             [0.61823, 0.077198, 0.024731, 0.521368, -0.033896]],
 }
+ALL_NETWORKS = ["actor", "goals", "value", "value_target"]
 
 
 @pytest.fixture(scope="module")
@@ -86,6 +87,18 @@ def test_losses_are_those_of_the_code_before_the_levers(algo, lines, one_thread)
 
 def test_fused_adam_gives_the_per_tensor_loop_s_losses(lines, one_thread):
     assert close(losses("iris", lines, fused_adam=True), losses("iris", lines, fused_adam=False), rel=1e-5)
+
+
+def test_per_network_precision(lines, one_thread):
+    """Under bf16-mixed, networks listed in algo.fp32_networks run in fp32: all four listed is the fp32
+    run; any choice stays within bf16 tolerance of it."""
+    fp32 = BEFORE["iris"]
+    assert close(losses("iris", lines, "bf16-mixed", fp32_networks=ALL_NETWORKS), fp32, rel=1e-4, floor=0.01)
+    for listed in ([], ["goals", "value"], ["value_target"]):
+        got = losses("iris", lines, "bf16-mixed", steps=2, fp32_networks=listed)
+        assert close(got, fp32[:2], rel=0.05, floor=0.05), (listed, got)
+        if not listed:
+            assert not close(got, fp32[:2], rel=1e-5), "bf16 autocast had no effect: the comparison tests nothing"
 
 
 def test_stacked_ensemble_is_the_per_critic_mlps_and_loads_their_checkpoints():

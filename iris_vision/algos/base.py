@@ -10,6 +10,7 @@ on raw environment observations. Algorithms register by name (`@register("bc")`)
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import os
 import tempfile
@@ -24,7 +25,7 @@ from iris_vision.data.sequence import LANDMARK_KEY, ObsSpec
 from landmark.checkpoints import CheckpointError, load_checkpoint
 from landmark.encoder import file_sha256
 
-ALGOS: dict[str, type["PolicyModule"]] = {}
+ALGOS: dict[str, type[PolicyModule]] = {}
 EMBED_ENCODER_MAX_BYTES = 20 * 1024 * 1024
 
 
@@ -36,7 +37,7 @@ def register(name: str):
     return wrap
 
 
-def algo_class(name: str) -> type["PolicyModule"]:
+def algo_class(name: str) -> type[PolicyModule]:
     import iris_vision.algos  # noqa: F401  (imports every algorithm module, which registers it)
 
     if name not in ALGOS:
@@ -82,10 +83,20 @@ class PolicyModule(L.LightningModule):
         # loop took ~20 % of an IRIS step at robomimic's sizes); the same update to float rounding.
         return torch.optim.Adam(groups, fused=bool(self.cfg.get("fused_adam", True)))
 
+    def precision(self, network: str):
+        """Context for one network's forward pass: autocast off (fp32) when `network` is listed in
+        algo.fp32_networks, else whatever the Trainer's precision set (bf16-mixed: bf16 matmuls)."""
+        if network in (self.cfg.get("fp32_networks") or ()):
+            return torch.autocast(self.device.type, enabled=False)
+        return contextlib.nullcontext()
+
     def optimize(self, loss: torch.Tensor) -> None:
         opt = self.optimizers()
         opt.zero_grad(set_to_none=True)
-        self.manual_backward(loss)
+        # Outside autocast, as under automatic optimisation: backward ops keep the dtypes their forward
+        # ops ran in (inside it, under bf16-mixed, an fp32 layer's backward matmuls ran in bf16).
+        with torch.autocast(self.device.type, enabled=False):
+            self.manual_backward(loss)
         opt.step()
 
     # --- acting -----------------------------------------------------------------------------
@@ -154,7 +165,8 @@ class PolicyModule(L.LightningModule):
                     self._encoder = LandmarkEncoder.load(p)
             else:
                 if not blob.get("path") or not Path(blob["path"]).exists():
-                    raise FileNotFoundError(f"landmark encoder checkpoint {blob.get('path')!r} not found and not embedded in the policy")
+                    raise FileNotFoundError(f"landmark encoder checkpoint {blob.get('path')!r} not found and not embedded "
+                                            "in the policy")
                 if blob.get("sha256") and file_sha256(blob["path"]) != blob["sha256"]:
                     raise ValueError(f"{blob['path']}: sha256 differs from the one the policy was trained with")
                 self._encoder = LandmarkEncoder.load(blob["path"])

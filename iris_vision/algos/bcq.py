@@ -42,7 +42,7 @@ class BCQ(PolicyModule):
     def training_step(self, batch: dict[str, torch.Tensor], batch_idx: int) -> None:
         c = self.cfg
         tr = window_transition(self.normalize(batch["obs"]), batch, c["critic"]["n_step"], c["critic"]["gamma"])
-        value_loss, logs = self.value.losses(tr, perturb=self.actor_target)
+        value_loss, logs = self.value.losses(tr, perturb=self.actor_target, precision=self.precision)
         # The actor climbs Q; the critics must not descend along with it.
         self.value.critics.online.requires_grad_(False)
         sampled = self.value.action_vae.sample(tr["obs"], 1)[:, 0].detach()

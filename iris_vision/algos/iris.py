@@ -64,19 +64,21 @@ class IRIS(PolicyModule):
         obs = self.normalize(batch["obs"])
         s_t, goal = obs[:, 0], obs[:, T]
         # Low level: imitate the window's actions towards its own last state.
-        pred, _ = self.actor(torch.cat([obs[:, :T], self.to_code(goal.unsqueeze(1).expand(-1, T, -1), obs[:, :T])], dim=-1))
+        with self.precision("actor"):
+            pred, _ = self.actor(torch.cat([obs[:, :T], self.to_code(goal.unsqueeze(1).expand(-1, T, -1), obs[:, :T])], dim=-1))
         actor_loss = masked_action_loss(pred, batch["actions"][:, :T], batch["mask"][:, :T])  # windows may be longer (n_step > T)
         # Goals: states T steps ahead of s_t.
         code = self.to_code(goal, s_t)
-        if self.goal_vae:
-            goal_loss, goal_logs = self.goals.loss(code, s_t, c["goal"]["beta"])
-            logs = {"goal_recon": goal_logs["recon"], "goal_kl": goal_logs["kl"]}
-        else:
-            goal_loss, logs = ((self.goals(s_t).float() - code) ** 2).sum(-1).mean(), {}
+        with self.precision("goals"):
+            if self.goal_vae:
+                goal_loss, goal_logs = self.goals.loss(code, s_t, c["goal"]["beta"])
+                logs = {"goal_recon": goal_logs["recon"], "goal_kl": goal_logs["kl"]}
+            else:
+                goal_loss, logs = ((self.goals(s_t).float() - code) ** 2).sum(-1).mean(), {}
         loss = actor_loss + goal_loss
         if self.value is not None:
             tr = window_transition(obs, batch, c["critic"]["n_step"], c["critic"]["gamma"])
-            value_loss, value_logs = self.value.losses(tr)
+            value_loss, value_logs = self.value.losses(tr, precision=self.precision)
             loss = loss + value_loss
             logs.update(value_logs)
         # The losses touch disjoint networks, so one backward pass updates each by its own loss.

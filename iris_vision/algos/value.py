@@ -7,7 +7,8 @@ no bootstrap when a terminal step lies within the transition. n = 1 is the paper
 
 from __future__ import annotations
 
-from typing import Callable
+import contextlib
+from collections.abc import Callable
 
 import torch
 from torch import nn
@@ -41,14 +42,21 @@ class ActionValue(nn.Module):
         self.action_vae = CVAE(action_dim, obs_dim, latent, cfg["action_vae"]["hidden"], squash=True)
         self.critics = Critics(obs_dim, action_dim, cfg["critic"]["hidden"], cfg["critic"]["num"])
 
-    def losses(self, tr: dict[str, torch.Tensor], perturb: Callable | None = None) -> tuple[torch.Tensor, dict]:
+    def losses(self, tr: dict[str, torch.Tensor], perturb: Callable | None = None,
+               precision: Callable[[str], contextlib.AbstractContextManager] | None = None) -> tuple[torch.Tensor, dict]:
         """Action-cVAE ELBO on (a, s) plus the TD loss of every critic. `perturb(s, a)` (BCQ's target
-        actor) adjusts the decoded actions of the target."""
-        vae_loss, vae_logs = self.action_vae.loss(tr["action"], tr["obs"], self.cfg["action_vae"]["beta"])
-        target = self.td_target(tr, perturb)
-        q = self.critics.q(tr["obs"], tr["action"])
+        actor) adjusts the decoded actions of the target. `precision(name)` (PolicyModule.precision)
+        sets the precision of the networks trained here ("value") and of the target ("value_target")."""
+        precision = precision or (lambda name: contextlib.nullcontext())
+        with precision("value"):
+            vae_loss, vae_logs = self.action_vae.loss(tr["action"], tr["obs"], self.cfg["action_vae"]["beta"])
+        with precision("value_target"):
+            target = self.td_target(tr, perturb)
+        with precision("value"):
+            q = self.critics.q(tr["obs"], tr["action"])
         td = ((q - target.unsqueeze(0)) ** 2).mean(1).sum()
-        return vae_loss + td, {"q": q.mean().detach(), "td": td.detach(), "action_recon": vae_logs["recon"], "action_kl": vae_logs["kl"]}
+        logs = {"q": q.mean().detach(), "td": td.detach(), "action_recon": vae_logs["recon"], "action_kl": vae_logs["kl"]}
+        return vae_loss + td, logs
 
     @torch.no_grad()
     def td_target(self, tr: dict[str, torch.Tensor], perturb: Callable | None = None) -> torch.Tensor:
