@@ -13,6 +13,7 @@ from landmark.callbacks import LandmarkPictures
 from landmark.checkpoints import CheckpointError, WeightsOnlyCheckpointIO
 from landmark.config import load_config, save_config
 from landmark.datamodule import LandmarkDataModule
+from landmark.distributed import is_ddp_worker
 from landmark.frames import FrameDataError, only_camera
 from landmark.module import LandmarkModule
 from landmark.progress import lightning_progress
@@ -32,7 +33,16 @@ def build(cfg: dict, dataset: str | os.PathLike, progress: bool = True) -> tuple
 
 
 # What a resumed run may change: how long it trains and where, not what it learns from or how.
-RESUMABLE_CHANGES = {"trainer": ("max_steps", "accelerator", "compile", "channels_last")}
+RESUMABLE_CHANGES = {"trainer": ("max_steps", "accelerator", "compile", "channels_last", "strategy")}
+# Trainer settings a config may leave out (configs written before DDP): one process.
+TRAINER_DEFAULTS = {"devices": 1, "strategy": "auto", "num_nodes": 1}
+
+
+def with_trainer_defaults(cfg: dict) -> dict:
+    """cfg with TRAINER_DEFAULTS filled into its trainer section where absent, so that
+    `--set trainer.strategy=ddp --set trainer.devices=N` applies to any config (DDP: gradients
+    averaged over the N processes, data.batch_size per process, the frames split between them)."""
+    return {**cfg, "trainer": {**TRAINER_DEFAULTS, **cfg.get("trainer", {})}}
 
 
 def run_record(cfg: dict, dataset: str | os.PathLike) -> dict:
@@ -73,9 +83,12 @@ def pretrain(cfg: dict, dataset: str | os.PathLike, out: str | os.PathLike, prog
     out.mkdir(parents=True, exist_ok=True)
     last = out / "checkpoints" / "last.ckpt"
     record = run_record(cfg, dataset)
-    if last.exists() and (out / "config.yaml").exists():
-        check_resume_matches(load_config(out / "config.yaml"), record, last, out / "config.yaml")
-    save_config(record, out / "config.yaml")
+    worker = is_ddp_worker()  # under DDP, a rank other than 0: rank 0 checked and wrote the run directory
+    if last.exists() and (out / "config.yaml").exists() and not worker:
+        check_resume_matches(with_trainer_defaults(load_config(out / "config.yaml")), with_trainer_defaults(record),
+                             last, out / "config.yaml")
+    if not worker:
+        save_config(record, out / "config.yaml")
     t = cfg["trainer"]
     L.seed_everything(t["seed"], workers=True, verbose=False)
     module, dm = build(cfg, dataset, progress)
@@ -83,7 +96,8 @@ def pretrain(cfg: dict, dataset: str | os.PathLike, out: str | os.PathLike, prog
     checkpoints = ModelCheckpoint(dirpath=out / "checkpoints", filename="step_{step:06d}", auto_insert_metric_name=False,
                                   every_n_train_steps=t["checkpoint_every_steps"], save_top_k=-1, save_last=True)
     trainer = L.Trainer(
-        max_steps=t["max_steps"], accelerator=t["accelerator"], devices=1, precision=t["precision"],
+        max_steps=t["max_steps"], accelerator=t["accelerator"], devices=t.get("devices", 1), strategy=t.get("strategy", "auto"),
+        num_nodes=int(t.get("num_nodes", 1)), precision=t["precision"],
         gradient_clip_val=t["gradient_clip_val"], val_check_interval=t["val_every_steps"], check_val_every_n_epoch=None,
         num_sanity_val_steps=0, logger=loggers, callbacks=[checkpoints, LandmarkPictures(out), *lightning_progress(progress)],
         enable_progress_bar=progress, log_every_n_steps=min(50, t["val_every_steps"]), default_root_dir=out,
@@ -97,8 +111,9 @@ def pretrain(cfg: dict, dataset: str | os.PathLike, out: str | os.PathLike, prog
     final = out / "landmarks.ckpt"
     tmp = Path(str(final) + ".tmp")
     try:
-        trainer.save_checkpoint(tmp)
-        os.replace(tmp, final)
+        trainer.save_checkpoint(tmp)  # every rank calls it (it waits for all); rank 0 writes
+        if trainer.is_global_zero:
+            os.replace(tmp, final)
     except (OSError, RuntimeError) as e:  # a full or read-only disk: no half-written file left behind
         tmp.unlink(missing_ok=True)
         raise CheckpointError(final, f"could not be written ({type(e).__name__}: {str(e).splitlines()[0][:120]})",

@@ -5,9 +5,13 @@
         [--max-steps N] [--out DIR] [--set section.key=value] ...
 
 Writes DIR/landmarks.ckpt (final), DIR/checkpoints/ (every trainer.checkpoint_every_steps, and
-last.ckpt), DIR/config.yaml (the config as run), DIR/logs/version_<i>/metrics.csv (one version per (re)start), DIR/tensorboard/, and
-pictures: DIR/pictures/step_<N>.png at each validation and DIR/landmarks.png at the end. Rerun the
-same command after an interruption to resume from DIR/checkpoints/last.ckpt.
+last.ckpt), DIR/config.yaml (the config as run), DIR/logs/version_<i>/metrics.csv (one version
+per (re)start), DIR/tensorboard/, and pictures: DIR/pictures/step_<N>.png at each validation and
+DIR/landmarks.png at the end. Rerun the same command after an interruption to resume from
+DIR/checkpoints/last.ckpt.
+
+Several processes or GPUs (Lightning DDP; gloo on CPU): --set trainer.strategy=ddp --set
+trainer.devices=N [--set trainer.num_nodes=M]. data.batch_size is per process; rank 0 alone writes DIR.
 """
 
 from __future__ import annotations
@@ -44,21 +48,25 @@ def main(argv: list[str] | None = None) -> int:
     from iris_vision.envs.checks import check_frames_upright
     from landmark.checkpoints import CheckpointError
     from landmark.config import apply_overrides, load_config
+    from landmark.distributed import is_ddp_worker
     from landmark.frames import FrameDataError, only_camera
-    from landmark.train import pretrain
+    from landmark.train import pretrain, with_trainer_defaults
 
     overrides = args.overrides + ([f"trainer.max_steps={args.max_steps}"] if args.max_steps is not None else [])
     try:
-        cfg = apply_overrides(load_config(args.config), overrides)
+        cfg = apply_overrides(with_trainer_defaults(load_config(args.config)), overrides)
     except (OSError, ValueError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
     out = Path(args.out or ROOT / "runs" / "landmarks" / Path(args.dataset).stem)
     try:
-        check_new_output(out, inputs=[args.dataset], directory=True)
-        with output_lock(out):
-            check_frames_upright(args.dataset, cfg["data"]["camera"] or only_camera(args.dataset))
+        if is_ddp_worker():  # a DDP rank other than 0 (--set trainer.strategy=ddp): rank 0 checked and locked OUT
             final = pretrain(cfg, args.dataset, out, progress=not args.quiet)
+        else:
+            check_new_output(out, inputs=[args.dataset], directory=True)
+            with output_lock(out):
+                check_frames_upright(args.dataset, cfg["data"]["camera"] or only_camera(args.dataset))
+                final = pretrain(cfg, args.dataset, out, progress=not args.quiet)
     # CheckpointError: an unreadable checkpoints/last.ckpt, or a resume with another dataset or config
     except (DatasetError, FrameDataError, CheckpointError) as e:
         print(f"error: {e}", file=sys.stderr)

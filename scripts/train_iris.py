@@ -14,6 +14,10 @@ DIR/logs/version_<k>/metrics.csv (one version per start or resume). SIGINT/SIGTE
 of a step, save it as DIR/checkpoints/last.ckpt and exit 130/143; a start killed before its first
 checkpoint is simply run again, with or without --resume.
 
+Several processes or GPUs (Lightning DDP; gloo on CPU): --set train.strategy=ddp --set
+train.devices=N [--set train.accelerator=gpu] [--set train.num_nodes=M]. The step count is that of
+optimizer steps, as in one process; train.batch_size is per process; rank 0 alone writes DIR.
+
 --obs: low_dim reads state keys (data.obs_keys); image reads only the 16 landmarks (32-D) of the
 frames, the paper's setting; image_proprio reads the landmarks plus robot0_eef_pos, robot0_eef_quat
 and robot0_gripper_qpos (41-D on robosuite), robomimic's image-policy observations. The mode is

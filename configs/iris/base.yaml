@@ -5,7 +5,11 @@ train:
   batch_size: 100
   max_steps: 200000
   precision: bf16-mixed   # bf16 autocast for the MLP/LSTM matmuls (AMX); "32-true" for fp32 (benchmarks/bench_train.py)
-  num_threads: 1          # torch intra-op threads
+  num_threads: 1          # torch intra-op threads (per process)
+  accelerator: cpu        # Lightning's: cpu, gpu, auto
+  devices: 1              # processes (CPUs) or GPUs per machine; > 1 with strategy ddp
+  strategy: auto          # ddp: Lightning DDP (gloo on CPU), gradients averaged, batch_size per process
+  num_nodes: 1            # machines, for a multi-machine DDP run (docs/design.md)
   ckpt_every: 10000       # periodic checkpoints (and last.ckpt for --resume)
   log_every: 100
   eval_every: 0           # steps between closed-loop evaluations that keep best.ckpt; 0 = off

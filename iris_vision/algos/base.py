@@ -174,6 +174,7 @@ class PolicyModule(L.LightningModule):
 
     def on_save_checkpoint(self, checkpoint: dict) -> None:
         checkpoint["landmark_encoder"] = self.encoder_blob
+        checkpoint["world_size"] = self.trainer.world_size  # processes that trained it (DDP), for the record
 
     def on_load_checkpoint(self, checkpoint: dict) -> None:
         self.encoder_blob = checkpoint.get("landmark_encoder")

@@ -5,8 +5,9 @@ from __future__ import annotations
 
 import os
 import shutil
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import lightning as L
 from lightning.pytorch.utilities.exceptions import SIGTERMException
@@ -48,7 +49,9 @@ class EvalCallback(L.Callback):
         if step == 0 or step % self.every:
             return
         path = self.dir / f"step_{step}.ckpt"
-        trainer.save_checkpoint(path)
+        trainer.save_checkpoint(path)  # every rank (it waits for all), rank 0 writes
+        if not trainer.is_global_zero:  # under DDP rank 0 alone evaluates; the others wait at the next step's gradients
+            return
         scores = {k: float(v) for k, v in self.evaluate(str(path)).items()}
         if self.metric not in scores:
             raise KeyError(f"evaluate() returned {sorted(scores)}, which lacks the metric {self.metric!r}")

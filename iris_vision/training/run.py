@@ -9,6 +9,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import signal
 import sys
@@ -31,6 +32,7 @@ from iris_vision.envs.checks import check_action_width, check_frames_upright
 from iris_vision.training.callbacks import AtomicCheckpointIO, EvalCallback, Evaluate, SaveOnInterrupt
 from landmark.checkpoints import CheckpointError, load_checkpoint
 from landmark.config import save_config
+from landmark.distributed import is_ddp_worker
 from landmark.encoder import file_sha256
 from landmark.progress import lightning_progress
 
@@ -95,17 +97,24 @@ def train(cfg: dict, dataset: str | os.PathLike, out: str | os.PathLike, obs_mod
           landmark_ckpt: str | os.PathLike | None = None, resume: bool = False, evaluate: Evaluate | None = None,
           progress: bool = True, extra_callbacks: list[L.Callback] = ()) -> PolicyModule:
     """Train into the run directory `out` (which must not be a file, the dataset say), holding OUT.lock
-    meanwhile so that a second run on the same directory stops at once."""
+    meanwhile so that a second run on the same directory stops at once. Under DDP (train.strategy,
+    train.devices) the ranks other than 0 train beside it and leave the directory to rank 0."""
+    if is_ddp_worker():  # rank 0 checked the directory, holds its lock and wrote its config
+        return _train(cfg, dataset, Path(out), obs_mode, landmark_ckpt, resume, evaluate, progress, extra_callbacks,
+                      worker=True)
     out = check_new_output(out, inputs=[dataset], directory=True)
     with output_lock(out):
         return _train(cfg, dataset, out, obs_mode, landmark_ckpt, resume, evaluate, progress, extra_callbacks)
 
 
 def _train(cfg: dict, dataset: str | os.PathLike, out: Path, obs_mode: str, landmark_ckpt: str | os.PathLike | None,
-           resume: bool, evaluate: Evaluate | None, progress: bool, extra_callbacks: list[L.Callback]) -> PolicyModule:
+           resume: bool, evaluate: Evaluate | None, progress: bool, extra_callbacks: list[L.Callback],
+           worker: bool = False) -> PolicyModule:
     landmark_ckpt = None if landmark_ckpt is None else str(landmark_ckpt)  # a str in the hparams: weights_only loads refuse Paths
     last = out / "checkpoints" / "last.ckpt"
-    if (out / "config.yaml").exists() and not _has_progress(out):
+    if worker:  # the decision rank 0 took (the config it wrote is this run's, not an earlier one)
+        resume = resume and last.exists()
+    elif (out / "config.yaml").exists() and not _has_progress(out):
         # A start that died before its first checkpoint (kill -9, OOM) left its config and no step:
         # nothing to resume and nothing to keep, so a rerun, with or without --resume, starts it again.
         print(f"{out}: the earlier start saved no checkpoint; starting the run again from step 0", file=sys.stderr)
@@ -145,10 +154,13 @@ def _train(cfg: dict, dataset: str | os.PathLike, out: Path, obs_mode: str, land
             model.attach_encoder(ckpt, dm.spec.landmark_sha256)
         elif dm.spec.landmark_sha256 is None:
             raise DatasetError(dataset, f"names landmark checkpoint {ckpt}, which does not exist",
-                               "pass --landmark-ckpt with the encoder the landmarks were made with", key="data.attrs/landmark_ckpt")
-    save_config(cfg, out / "config.yaml")
+                               "pass --landmark-ckpt with the encoder the landmarks were made with",
+                               key="data.attrs/landmark_ckpt")
+    if not worker:
+        save_config(cfg, out / "config.yaml")
 
     callbacks: list[L.Callback] = [
+        RankSeededBatches(),
         SaveOnInterrupt(last),  # first: a signal stops training before a long training-time evaluation starts
         ModelCheckpoint(dirpath=out / "checkpoints", filename="step_{step}", every_n_train_steps=int(t["ckpt_every"]),
                         save_top_k=-1, save_last=True, auto_insert_metric_name=False),
@@ -160,7 +172,7 @@ def _train(cfg: dict, dataset: str | os.PathLike, out: Path, obs_mode: str, land
     # Checkpoints hold the state after each step, which is what resuming needs.
     warnings.filterwarnings("ignore", message=".*no pre-optimization state was saved.*")
     trainer = L.Trainer(
-        max_steps=int(t["max_steps"]), precision=t["precision"], accelerator="cpu", devices=1,
+        max_steps=int(t["max_steps"]), precision=t["precision"], **devices(t),
         logger=CSVLogger(out, name="logs"), log_every_n_steps=int(t["log_every"]), callbacks=callbacks,
         plugins=[AtomicCheckpointIO()], enable_progress_bar=progress, enable_model_summary=False,
         num_sanity_val_steps=0, limit_val_batches=0,
@@ -175,6 +187,25 @@ def _train(cfg: dict, dataset: str | os.PathLike, out: Path, obs_mode: str, land
     except SIGTERMException:  # Lightning's own stop on SIGTERM (SaveOnInterrupt saved last.ckpt): say interrupted
         raise interrupts.Interrupted(signal.SIGTERM) from None
     return model
+
+
+def devices(t: dict) -> dict:
+    """The Trainer's device settings from the `train` section: one CPU process unless train.strategy /
+    train.devices / train.num_nodes say otherwise (ddp on CPU uses gloo; configs saved before lack the keys)."""
+    return {"accelerator": t.get("accelerator", "cpu"), "devices": t.get("devices", 1), "strategy": t.get("strategy", "auto"),
+            "num_nodes": int(t.get("num_nodes", 1))}
+
+
+class RankSeededBatches(L.Callback):
+    """Under DDP each rank draws its own batches: the data module's batch stream is seeded by
+    data seed and step, the same on every rank, so ranks other than 0 offset the seed by their rank
+    (rank 0, and so a one-process run, keeps its stream). Gradients are averaged over the ranks:
+    train.batch_size is per process, the batch of one optimizer step is devices x num_nodes x it."""
+
+    def setup(self, trainer: L.Trainer, pl_module: L.LightningModule, stage: str) -> None:
+        dm = trainer.datamodule
+        if trainer.global_rank > 0 and dm is not None and hasattr(dm, "cfg"):
+            dm.cfg = dataclasses.replace(dm.cfg, seed=dm.cfg.seed + 7919 * trainer.global_rank)
 
 
 def _has_progress(out: Path) -> bool:
