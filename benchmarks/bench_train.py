@@ -1,25 +1,43 @@
 #!/usr/bin/env python
-"""Gradient steps/s of each algorithm at robomimic's default sizes (configs/iris/<algo>.yaml:
-batch 100, T = 10, LSTM 2x400, 1024x1024 MLPs) on 32-D observations and 7-D actions, fp32 against
-bf16 autocast, measured in this process, one after the other, through the real Trainer and data
-module.
+"""Gradient steps/s of training, measured in one run on one machine (run it on an idle one).
 
-    python benchmarks/bench_train.py [--algos iris,bc,...] [--steps 30] [--warmup 5] [--threads 1]
+    python benchmarks/bench_train.py [--algos iris,bc,...]     every algorithm at configs/iris/<algo>.yaml,
+                                                               fp32 against bf16, on synthetic 32-D data
+    python benchmarks/bench_train.py --against-robomimic [--dataset F.hdf5]
+                                                               IRIS here against robomimic 0.3.0's own
+                                                               train.py, same file, same sizes
+    python benchmarks/bench_train.py --levers                  IRIS with each speed lever turned off in turn
+    python benchmarks/bench_train.py --profile                 torch.profiler table of IRIS steps
 
-For scale: robomimic's own IRIS at these sizes trains at about 6 steps/s on this 2-core machine
-(a figure quoted from an earlier measurement, not measured here).
+Common: [--steps 50] [--warmup 10] [--repeats 3] [--threads N] (N: both sides; default: each side's own
+default, this project's train.num_threads and robomimic's train.py, which sets 2 threads itself).
+
+--against-robomimic: both train IRIS at their default sizes (configs/iris/iris.yaml is robomimic's:
+goal cVAE, action cVAE and critics (300, 400), LSTM 2x400 then MLP (1024, 1024), batch 100, T = 10)
+on the same file, all of its demos, observing robot0_eef_pos, robot0_eef_quat, robot0_gripper_qpos
+and `object`. This side runs with its defaults (train.precision, train.num_threads) through the real
+Trainer; robomimic runs its own scripts/train.py in a subprocess (CPU, no rollouts, no validation,
+no saving) and reports each epoch's time. Each side trains `repeats` blocks of `steps` steps after a
+first block of `warmup` steps (robomimic: its first epoch); steps/s is the median block. Without
+--dataset, two scripted Lift demos are collected (scripts/collect_demos.py). Needs robomimic
+(pip install -e ".[robomimic]"); without it this side alone is measured and the output says so.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import os
+import re
+import statistics
+import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
 
-ROBOMIMIC_IRIS_STEPS_PER_S = 6.0
+ROOT = Path(__file__).resolve().parents[1]
+ROBOMIMIC_KEYS = ["robot0_eef_pos", "robot0_eef_quat", "robot0_gripper_qpos", "object"]
 
 
 def synthetic_dataset(path: Path, demos: int = 20, steps: int = 200) -> None:
@@ -39,51 +57,204 @@ def synthetic_dataset(path: Path, demos: int = 20, steps: int = 200) -> None:
     write_dataset(path, out, env_args, masks={"train": [f"demo_{i}" for i in range(demos)]})
 
 
-def steps_per_second(algo: str, precision: str, dataset: Path, steps: int, warmup: int, threads: int) -> float:
+def block_rates(stamps: list[float], warmup: int, steps: int) -> list[float]:
+    """steps/s of each block of `steps` steps after the first `warmup`, from per-step end times."""
+    rates = []
+    start = warmup
+    while start + steps < len(stamps):
+        rates.append(steps / (stamps[start + steps] - stamps[start]))
+        start += steps
+    return rates
+
+
+def train_rates(algo: str, dataset: Path, obs_mode: str, steps: int, warmup: int, repeats: int, overrides: list[str] = (),
+                threads: int | None = None, profile: bool = False) -> tuple[list[float], dict]:
+    """This project's training through the real Trainer and data module: steps/s per block."""
     import lightning as L
+    import torch
 
     from iris_vision.algos import algo_class
     from iris_vision.algos.config import load_config
     from iris_vision.data.sequence import DataConfig, SequenceDataModule
     from iris_vision.training.run import seq_length
 
-    class Clock(L.Callback):
-        def on_train_batch_end(self, trainer, *args):
-            if trainer.global_step == warmup:
-                self.start = time.perf_counter()
-
-    cfg = load_config(algo)
-    dm = SequenceDataModule(DataConfig(path=str(dataset), obs_mode="image", seq_length=seq_length(cfg["algo"]), batch_size=100))
-    model = algo_class(algo)(algo=cfg["algo"], spec=dm.spec.to_dict(), action_dim=7, env_args=dm.env_args)
+    cfg = load_config(algo, [], list(overrides))
+    t = cfg["train"]
+    torch.set_num_threads(threads or int(t["num_threads"]))
+    L.seed_everything(0, verbose=False)
+    dm = SequenceDataModule(DataConfig(path=str(dataset), obs_mode=obs_mode, obs_keys=cfg["data"]["obs_keys"],
+                                       filter_key=cfg["data"]["filter_key"], seq_length=seq_length(cfg["algo"]),
+                                       batch_size=int(t["batch_size"]), pad_end=bool(cfg["data"]["pad_end"])))
+    model = algo_class(algo)(algo=cfg["algo"], spec=dm.spec.to_dict(), action_dim=dm.seq.action_dim, env_args=dm.env_args)
     model.fit_stats(dm)
+
+    class Clock(L.Callback):
+        stamps: list[float] = []
+        prof = None
+
+        def on_train_batch_start(self, trainer, *args):
+            if profile and trainer.global_step == warmup:
+                self.prof = torch.profiler.profile(activities=[torch.profiler.ProfilerActivity.CPU])
+                self.prof.__enter__()
+
+        def on_train_batch_end(self, trainer, *args):
+            self.stamps.append(time.perf_counter())
+
     clock = Clock()
-    trainer = L.Trainer(max_steps=warmup + steps, precision=precision, accelerator="cpu", logger=False,
+    clock.stamps = [time.perf_counter()]
+    trainer = L.Trainer(max_steps=warmup + steps * repeats, precision=t["precision"], accelerator="cpu", devices=1, logger=False,
                         enable_checkpointing=False, enable_progress_bar=False, enable_model_summary=False, callbacks=[clock])
     trainer.fit(model, datamodule=dm)
-    return steps / (time.perf_counter() - clock.start)
+    if clock.prof is not None:
+        clock.prof.__exit__(None, None, None)
+        print(clock.prof.key_averages().table(sort_by="self_cpu_time_total", row_limit=30))
+    return block_rates(clock.stamps, warmup, steps), {"precision": t["precision"], "threads": torch.get_num_threads()}
+
+
+# --- robomimic ------------------------------------------------------------------------------
+def robomimic_installed() -> bool:
+    import importlib.util
+
+    return importlib.util.find_spec("robomimic") is not None
+
+
+def robomimic_config(dataset: Path, out_dir: Path, steps: int, epochs: int, keys: list[str]) -> dict:
+    """robomimic's default IRIS config, changed only in what a speed run must not do (rollouts,
+    validation, saving, logging to TensorBoard, CUDA) and pointed at `dataset` with `keys` observed."""
+    from robomimic.config import config_factory
+
+    config = config_factory("iris")
+    with config.values_unlocked():
+        e, tr = config.experiment, config.train
+        e.name, e.validate, e.rollout.enabled, e.render_video, e.save.enabled = "bench", False, False, False, False
+        e.logging.log_tb, e.logging.terminal_output_to_txt = False, False
+        e.epoch_every_n_steps = steps
+        tr.data, tr.output_dir, tr.num_epochs, tr.cuda, tr.hdf5_filter_key = str(dataset), str(out_dir), epochs, False, None
+        o = config.observation
+        for modalities in (o.value_planner.planner.modalities.obs, o.value_planner.planner.modalities.subgoal,
+                           o.value_planner.value.modalities.obs, o.actor.modalities.obs):
+            modalities.low_dim = list(keys)
+    return json.loads(config.dump())
+
+
+def robomimic_rates(dataset: Path, steps: int, repeats: int, threads: int | None, work: Path) -> tuple[list[float], dict]:
+    """robomimic's own scripts/train.py on `dataset`: steps/s of each epoch after the first (its
+    warm-up; epoch_every_n_steps = steps, so the first epoch is `steps` long, not `warmup`)."""
+    stub = work / "stub" / "mujoco_py"  # robomimic's robosuite wrapper imports mujoco_py at module level, never calls it here
+    stub.mkdir(parents=True, exist_ok=True)
+    (stub / "__init__.py").write_text('"""Stand-in for mujoco_py: robomimic.envs.env_robosuite imports it."""\n')
+    cfg_path = work / "robomimic_iris.json"
+    cfg_path.write_text(json.dumps(robomimic_config(dataset, work / "robomimic_out", steps, 1 + repeats, ROBOMIMIC_KEYS)))
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, [str(stub.parent), os.environ.get("PYTHONPATH")]))}
+    code = ("import sys, runpy; sys.argv = ['train.py', '--config', sys.argv[1]]; "
+            "runpy.run_module('robomimic.scripts.train', run_name='__main__')")
+    if threads:  # robomimic's train.py calls torch.set_num_threads(2) itself; pin another count over it
+        code = ("import torch; _set = torch.set_num_threads; torch.set_num_threads = lambda n: _set(" + str(int(threads)) + "); "
+                + code)
+    result = subprocess.run([sys.executable, "-c", code, str(cfg_path)], env=env, capture_output=True, text=True)
+    if result.returncode != 0:
+        raise RuntimeError("robomimic's train.py failed:\n" + (result.stdout[-2000:] + result.stderr[-3000:]))
+    minutes = [float(m) for m in re.findall(r'"Time_Epoch": ([0-9.eE+-]+)', result.stdout)]
+    if len(minutes) != 1 + repeats:
+        raise RuntimeError(f"expected {1 + repeats} epoch times from robomimic's train.py, found {len(minutes)}:\n"
+                           + result.stdout[-2000:])
+    return [steps / (m * 60.0) for m in minutes[1:]], {"precision": "fp32", "threads": threads or 2}
+
+
+def lift_file(work: Path) -> Path:
+    path = work / "lift_2demos.hdf5"
+    subprocess.run([sys.executable, str(ROOT / "scripts" / "collect_demos.py"), "--task", "lift", "--num-demos", "2",
+                    "--workers", "1", "--seed", "0", "--quiet", "--out", str(path)], check=True)
+    return path
+
+
+def against_robomimic(args, work: Path) -> None:
+    dataset = Path(args.dataset) if args.dataset else lift_file(work)
+    overrides = [f"data.obs_keys={json.dumps(ROBOMIMIC_KEYS)}", "data.filter_key=null"]  # robomimic: every demo, its keys
+    ours, o_info = train_rates("iris", dataset, "low_dim", args.steps, args.warmup, args.repeats, overrides, args.threads)
+    print(f"this project's IRIS ({o_info['precision']}, {o_info['threads']} thread(s)): "
+          + ", ".join(f"{r:.2f}" for r in ours) + " steps/s", flush=True)
+    if not robomimic_installed():
+        print("robomimic is NOT installed: no ratio measured. Install it beside this project's pins with\n"
+              "  pip install -e '.[robomimic]'   (or: pip install --no-deps robomimic==0.3.0 tensorboardX termcolor egl_probe)")
+        print(f"| this project's IRIS | {statistics.median(ours):.2f} steps/s | robomimic: not installed |")
+        return
+    theirs, r_info = robomimic_rates(dataset, args.steps, args.repeats, args.threads, work)
+    print(f"robomimic 0.3.0's IRIS ({r_info['precision']}, {r_info['threads']} threads, its train.py): "
+          + ", ".join(f"{r:.2f}" for r in theirs) + " steps/s", flush=True)
+    a, b = statistics.median(ours), statistics.median(theirs)
+    source = dataset if args.dataset else "2 scripted Lift demos (scripts/collect_demos.py)"
+    print(f"\nfile: {source}, batch 100, T = 10, {args.repeats} blocks of {args.steps} steps, medians:")
+    print("| | steps/s | precision | threads |\n|---|---|---|---|")
+    print(f"| this project's IRIS | {a:.2f} | {o_info['precision']} | {o_info['threads']} |")
+    print(f"| robomimic 0.3.0 IRIS | {b:.2f} | {r_info['precision']} | {r_info['threads']} |")
+    print(f"| ratio (this / robomimic) | {a / b:.2f}x | | |")
+
+
+LEVERS = [  # (name, overrides that turn one lever off or change it), each against the shipped defaults
+    ("shipped defaults", []),
+    ("per-tensor Adam (algo.fused_adam=false)", ["algo.fused_adam=false"]),
+    ("fp32 everywhere (train.precision=32-true)", ["train.precision=32-true"]),
+    ("every network bf16 (algo.fp32_networks=[])", ["algo.fp32_networks=[]"]),
+    ("goals and value fp32 (algo.fp32_networks=[goals,value])", ["algo.fp32_networks=[goals,value]"]),
+    ("value and its target fp32 (algo.fp32_networks=[value,value_target])", ["algo.fp32_networks=[value,value_target]"]),
+    ("1 thread (train.num_threads=1)", ["train.num_threads=1"]),
+    ("2 threads (train.num_threads=2)", ["train.num_threads=2"]),
+    ("shipped defaults again (drift and noise)", []),
+]
+
+
+def levers(args, work: Path) -> None:
+    dataset = work / "synthetic.hdf5"
+    synthetic_dataset(dataset)
+    print("IRIS at configs/iris/iris.yaml (robomimic's sizes), 32-D observations, one lever changed per row")
+    print("| variant | steps/s (median) | / shipped |\n|---|---|---|")
+    base = None
+    for name, overrides in LEVERS:
+        rates, info = train_rates("iris", dataset, "image", args.steps, args.warmup, args.repeats, overrides, args.threads)
+        rate = statistics.median(rates)
+        base = base or rate
+        print(f"| {name}: {info['precision']}, {info['threads']} thread(s) | {rate:.2f} | {rate / base:.2f} |", flush=True)
 
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--algos", default="iris,iris_no_q,iris_no_goal_vae,bc,bc_rnn,bcq")
-    p.add_argument("--steps", type=int, default=30)
-    p.add_argument("--warmup", type=int, default=5)
-    p.add_argument("--threads", type=int, default=1)
+    p.add_argument("--against-robomimic", action="store_true")
+    p.add_argument("--levers", action="store_true")
+    p.add_argument("--profile", action="store_true")
+    p.add_argument("--dataset", help="--against-robomimic: a robomimic-layout file with the keys above (default: 2 Lift demos)")
+    p.add_argument("--steps", type=int, default=50)
+    p.add_argument("--warmup", type=int, default=10)
+    p.add_argument("--repeats", type=int, default=3)
+    p.add_argument("--threads", type=int, default=None, help="default: each side's own default")
     args = p.parse_args(argv)
-    os.environ["OMP_NUM_THREADS"] = str(args.threads)
+    if args.threads:
+        os.environ["OMP_NUM_THREADS"] = str(args.threads)
     import torch
 
-    torch.set_num_threads(args.threads)
-    print(f"torch {torch.__version__}, {args.threads} thread(s), {args.steps} timed steps after {args.warmup} warm-up")
+    print(f"torch {torch.__version__}, {os.cpu_count()} CPUs, {args.repeats} blocks of {args.steps} steps after {args.warmup}")
     with tempfile.TemporaryDirectory() as d:
-        dataset = Path(d) / "synthetic.hdf5"
-        synthetic_dataset(dataset)
-        print("| algo | fp32 steps/s | bf16 steps/s | bf16 / fp32 | best / robomimic IRIS (6/s, quoted) |\n|---|---|---|---|---|")
-        for algo in args.algos.split(","):
-            fp32 = steps_per_second(algo, "32-true", dataset, args.steps, args.warmup, args.threads)
-            bf16 = steps_per_second(algo, "bf16-mixed", dataset, args.steps, args.warmup, args.threads)
-            vs_robomimic = max(fp32, bf16) / ROBOMIMIC_IRIS_STEPS_PER_S
-            print(f"| {algo} | {fp32:.2f} | {bf16:.2f} | {bf16 / fp32:.2f} | {vs_robomimic:.2f} |", flush=True)
+        work = Path(d)
+        if args.against_robomimic:
+            against_robomimic(args, work)
+        elif args.levers:
+            levers(args, work)
+        elif args.profile:
+            dataset = work / "synthetic.hdf5"
+            synthetic_dataset(dataset)
+            rates, info = train_rates("iris", dataset, "image", args.steps, args.warmup, 1, threads=args.threads, profile=True)
+            print(f"IRIS at its defaults ({info['precision']}, {info['threads']} thread(s)), profiled: {rates[0]:.2f} steps/s")
+        else:
+            dataset = work / "synthetic.hdf5"
+            synthetic_dataset(dataset)
+            print("| algo | fp32 steps/s | bf16 steps/s | bf16 / fp32 |\n|---|---|---|---|")
+            for algo in args.algos.split(","):
+                fp32 = statistics.median(train_rates(algo, dataset, "image", args.steps, args.warmup, args.repeats,
+                                                     ["train.precision=32-true"], args.threads)[0])
+                bf16 = statistics.median(train_rates(algo, dataset, "image", args.steps, args.warmup, args.repeats,
+                                                     ["train.precision=bf16-mixed"], args.threads)[0])
+                print(f"| {algo} | {fp32:.2f} | {bf16:.2f} | {bf16 / fp32:.2f} |", flush=True)
     return 0
 
 

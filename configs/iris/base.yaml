@@ -24,4 +24,7 @@ rollout:                  # the built-in evaluator used when train.eval_every > 
   seed: 5000              # episode i uses seed + i; selection seeds, disjoint from the test's 1000+ (configs/eval.yaml)
 algo:                     # speed settings every algorithm reads (they change what is learnt by float rounding only)
   fused_adam: true        # one fused Adam kernel per parameter group (false: torch's per-tensor loop)
-  fp32_networks: []       # under bf16-mixed, networks kept in fp32 (per-layer precision): actor, goals, value (online critics + action VAE), value_target
+  # Under bf16-mixed, networks kept in fp32 (per-layer precision): actor, goals, value (online critics
+  # and action VAE, batch 100), value_target (batch 100 x target samples). value: bf16 loses on
+  # batch-100 MLPs here (benchmarks/bench_train.py --levers); [] = every network in bf16.
+  fp32_networks: [value]
