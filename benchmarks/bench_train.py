@@ -68,8 +68,9 @@ def block_rates(stamps: list[float], warmup: int, steps: int) -> list[float]:
 
 
 def train_rates(algo: str, dataset: Path, obs_mode: str, steps: int, warmup: int, repeats: int, overrides: list[str] = (),
-                threads: int | None = None, profile: bool = False) -> tuple[list[float], dict]:
-    """This project's training through the real Trainer and data module: steps/s per block."""
+                threads: int | None = None, profile: bool = False, patch=None) -> tuple[list[float], dict]:
+    """This project's training through the real Trainer and data module: steps/s per block.
+    `patch(model)` changes the built model before training (--levers: the code before a lever)."""
     import lightning as L
     import torch
 
@@ -87,6 +88,8 @@ def train_rates(algo: str, dataset: Path, obs_mode: str, steps: int, warmup: int
                                        batch_size=int(t["batch_size"]), pad_end=bool(cfg["data"]["pad_end"])))
     model = algo_class(algo)(algo=cfg["algo"], spec=dm.spec.to_dict(), action_dim=dm.seq.action_dim, env_args=dm.env_args)
     model.fit_stats(dm)
+    if patch is not None:
+        patch(model)
 
     class Clock(L.Callback):
         stamps: list[float] = []
@@ -191,8 +194,37 @@ def against_robomimic(args, work: Path) -> None:
     print(f"| ratio (this / robomimic) | {a / b:.2f}x | | |")
 
 
-LEVERS = [  # (name, overrides that turn one lever off or change it), each against the shipped defaults
+def per_critic_matmuls(model) -> None:
+    """The critic ensemble as it was before the stacking: a ModuleList of MLPs run one after the
+    other (same weights), for the --levers row that measures the batched ensemble."""
+    import torch
+    from torch import nn
+
+    from iris_vision.algos.networks import mlp
+
+    class PerCritic(nn.Module):
+        def __init__(self, stacked):
+            super().__init__()
+            depth, num = len(stacked.weights), stacked.num
+            hidden = [w.shape[-1] for w in stacked.weights[:-1]]
+            self.nets = nn.ModuleList(mlp(stacked.weights[0].shape[1], hidden, stacked.weights[-1].shape[-1]) for _ in range(num))
+            with torch.no_grad():
+                for k, net in enumerate(self.nets):
+                    for i in range(depth):
+                        net[2 * i].weight.copy_(stacked.weights[i][k].t())
+                        net[2 * i].bias.copy_(stacked.biases[i][k, 0])
+            self.nets.requires_grad_(stacked.weights[0].requires_grad)
+
+        def forward(self, x):
+            return torch.stack([net(x) for net in self.nets], dim=0)
+
+    critics = model.value.critics
+    critics.online, critics.target = PerCritic(critics.online), PerCritic(critics.target)
+
+
+LEVERS = [  # (name, overrides that turn one lever off or change it, patch), each against the shipped defaults
     ("shipped defaults", []),
+    ("per-critic matmuls (the ensemble before stacking)", [], per_critic_matmuls),
     ("per-tensor Adam (algo.fused_adam=false)", ["algo.fused_adam=false"]),
     ("fp32 everywhere (train.precision=32-true)", ["train.precision=32-true"]),
     ("every network bf16 (algo.fp32_networks=[])", ["algo.fp32_networks=[]"]),
@@ -210,8 +242,9 @@ def levers(args, work: Path) -> None:
     print("IRIS at configs/iris/iris.yaml (robomimic's sizes), 32-D observations, one lever changed per row")
     print("| variant | steps/s (median) | / shipped |\n|---|---|---|")
     base = None
-    for name, overrides in LEVERS:
-        rates, info = train_rates("iris", dataset, "image", args.steps, args.warmup, args.repeats, overrides, args.threads)
+    for name, overrides, *patch in LEVERS:
+        rates, info = train_rates("iris", dataset, "image", args.steps, args.warmup, args.repeats, overrides, args.threads,
+                                  patch=patch[0] if patch else None)
         rate = statistics.median(rates)
         base = base or rate
         print(f"| {name}: {info['precision']}, {info['threads']} thread(s) | {rate:.2f} | {rate / base:.2f} |", flush=True)
