@@ -71,3 +71,21 @@ def test_landmark_pretraining_runs_with_ddp_on_two_cpu_processes(rendered_lift_f
     assert loss and (out / "landmarks.png").exists()
     valid = logged(out / "logs" / "version_0" / "metrics.csv", "valid/reconstruction")
     assert len(valid) == 2 and valid[-1] < valid[0], valid  # held-out reconstruction improves
+
+
+def test_ranks_draw_their_own_batches_and_rank_zero_keeps_the_one_process_stream(tmp_path):
+    from types import SimpleNamespace
+
+    from iris_vision.data.sequence import DataConfig, SequenceDataModule
+    from iris_vision.training.run import RankSeededBatches
+
+    data = write_lines(tmp_path / "lines.hdf5", lengths=(30, 25, 3))
+
+    def first_batch(rank: int) -> torch.Tensor:
+        dm = SequenceDataModule(DataConfig(path=str(data), seq_length=4, batch_size=8, seed=3))
+        RankSeededBatches().setup(SimpleNamespace(global_rank=rank, datamodule=dm), None, "fit")
+        return next(iter(dm.train_dataloader()))["obs"]
+
+    alone = SequenceDataModule(DataConfig(path=str(data), seq_length=4, batch_size=8, seed=3))
+    assert torch.equal(first_batch(0), next(iter(alone.train_dataloader()))["obs"])
+    assert not torch.equal(first_batch(0), first_batch(1))
