@@ -71,7 +71,8 @@ def main(argv: list[str] | None = None) -> int:
     except (DatasetError, FrameDataError, CheckpointError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
-    print(f"wrote {final}; pictures in {out}/landmarks.png and {out}/pictures/")
+    if not is_ddp_worker():  # under DDP rank 0 wrote them, and says so once
+        print(f"wrote {final}; pictures in {out}/landmarks.png and {out}/pictures/")
     return 0
 
 

@@ -85,7 +85,10 @@ def main(argv: list[str] | None = None) -> int:
     except (DatasetError, FileNotFoundError, FileExistsError, KeyError, ValueError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
-    print(f"wrote {Path(args.out) / 'policy.ckpt'}")
+    from landmark.distributed import is_ddp_worker
+
+    if not is_ddp_worker():  # under DDP rank 0 wrote it, and says so once
+        print(f"wrote {Path(args.out) / 'policy.ckpt'}")
     return 0
 
 
