@@ -5,7 +5,11 @@ train:
   batch_size: 100
   max_steps: 200000
   precision: bf16-mixed   # bf16 autocast for the MLP/LSTM matmuls (AMX); "32-true" for fp32 (benchmarks/bench_train.py)
-  num_threads: 1          # torch intra-op threads
+  num_threads: 1          # torch intra-op threads (per process)
+  accelerator: cpu        # Lightning's: cpu, gpu, auto
+  devices: 1              # processes (CPUs) or GPUs per machine; > 1 with strategy ddp
+  strategy: auto          # ddp: Lightning DDP (gloo on CPU), gradients averaged, batch_size per process
+  num_nodes: 1            # machines, for a multi-machine DDP run (docs/design.md)
   ckpt_every: 10000       # periodic checkpoints (and last.ckpt for --resume)
   log_every: 100
   eval_every: 0           # steps between closed-loop evaluations that keep best.ckpt; 0 = off
@@ -18,3 +22,9 @@ rollout:                  # the built-in evaluator used when train.eval_every > 
   horizon: 400
   num_envs: 10            # episodes stepped together (policy calls batched across them)
   seed: 5000              # episode i uses seed + i; selection seeds, disjoint from the test's 1000+ (configs/eval.yaml)
+algo:                     # speed settings every algorithm reads (they change what is learnt by float rounding only)
+  fused_adam: true        # one fused Adam kernel per parameter group (false: torch's per-tensor loop)
+  # Under bf16-mixed, networks kept in fp32 (per-layer precision): actor, goals, value (online critics
+  # and action VAE, batch 100), value_target (batch 100 x target samples). value: bf16 loses on
+  # batch-100 MLPs here (benchmarks/bench_train.py --levers); [] = every network in bf16.
+  fp32_networks: [value]
