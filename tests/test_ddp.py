@@ -48,7 +48,8 @@ def test_iris_trains_with_ddp_on_two_cpu_processes(tmp_path):
     ckpt = torch.load(out / "policy.ckpt", map_location="cpu", weights_only=True)
     assert ckpt["world_size"] == 2  # two processes trained it
     assert ckpt["global_step"] == 30  # optimizer steps, as in one process (not 30 per rank, not 60)
-    adam = ckpt["optimizer_states"][0]["state"]
+    last = torch.load(out / "checkpoints" / "last.ckpt", map_location="cpu", weights_only=True)  # policy.ckpt: weights only
+    adam = last["optimizer_states"][0]["state"]
     assert {int(s["step"]) for s in adam.values()} == {30}
     only_rank_zero_wrote(out, {"step_15.ckpt", "step_30.ckpt", "last.ckpt"})
     actor = logged(out / "logs" / "version_0" / "metrics.csv", "actor_loss")
