@@ -352,6 +352,7 @@ def test_report_on_a_synthetic_run_directory(tmp_path):
     _fake_run(root, "train", "bc", 0, [0, 0, 0, 0], [9, 9, 9, 9], step=20)
     _fake_run(root, "best_10", "iris", 0, [1, 0, 0, 0], [50, 9, 9, 9])
     (root / "train" / "bc" / "seed_1").mkdir(parents=True)  # started, not finished
+    (root / "train" / "bc" / "seed_1.lock").touch()  # and running: the report is read meanwhile
     assert make_report.main([str(root)]) == 0
     report = (root / "report.md").read_text()
     # iris: 75 % and 50 % -> 62.5 +- 12.5; lengths 200 and 200; bc never succeeds (no length).

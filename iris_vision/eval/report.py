@@ -47,6 +47,8 @@ class Run:
 def find_runs(run_dir: str | os.PathLike) -> list[Run]:
     runs = []
     for seed_dir in sorted(Path(run_dir).glob("*/*/seed_*")):
+        if not seed_dir.is_dir():  # seed_<k>.lock beside it: that run is in progress
+            continue
         subset, algo = seed_dir.parent.parent.name, seed_dir.parent.name
         run = Run(subset, algo, int(seed_dir.name.split("_", 1)[1]), seed_dir)
         final = seed_dir / "final" / "metrics.json"
