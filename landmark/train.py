@@ -15,6 +15,7 @@ from iris_common.hdf5 import DatasetError
 from landmark.callbacks import LandmarkPictures
 from landmark.checkpoints import AtomicWeightsOnlyCheckpointIO, CheckpointError
 from landmark.datamodule import LandmarkDataModule
+from landmark.distributed import is_ddp_worker
 from landmark.frames import only_camera
 from landmark.module import LandmarkModule
 from landmark.progress import lightning_progress
@@ -34,7 +35,16 @@ def build(cfg: dict, dataset: str | os.PathLike, progress: bool = True) -> tuple
 
 
 # What a resumed run may change: how long it trains and where, not what it learns from or how.
-RESUMABLE_CHANGES = {"trainer": ("max_steps", "accelerator", "compile", "channels_last")}
+RESUMABLE_CHANGES = {"trainer": ("max_steps", "accelerator", "compile", "channels_last", "strategy")}
+# Trainer settings a config may leave out (configs written before DDP): one process.
+TRAINER_DEFAULTS = {"devices": 1, "strategy": "auto", "num_nodes": 1}
+
+
+def with_trainer_defaults(cfg: dict) -> dict:
+    """cfg with TRAINER_DEFAULTS filled into its trainer section where absent, so that
+    `--set trainer.strategy=ddp --set trainer.devices=N` applies to any config (DDP: gradients
+    averaged over the N processes, data.batch_size per process, the frames split between them)."""
+    return {**cfg, "trainer": {**TRAINER_DEFAULTS, **cfg.get("trainer", {})}}
 
 
 def run_record(cfg: dict, dataset: str | os.PathLike) -> dict:
@@ -79,9 +89,12 @@ def pretrain(cfg: dict, dataset: str | os.PathLike, out: str | os.PathLike, prog
     out.mkdir(parents=True, exist_ok=True)
     last = out / "checkpoints" / "last.ckpt"
     record = run_record(cfg, dataset)
-    if last.exists() and (out / "config.yaml").exists():
-        check_resume_matches(load_yaml(out / "config.yaml"), record, last, out / "config.yaml")
-    save_yaml(record, out / "config.yaml")
+    worker = is_ddp_worker()  # under DDP, a rank other than 0: rank 0 checked and wrote the run directory
+    if last.exists() and (out / "config.yaml").exists() and not worker:
+        check_resume_matches(with_trainer_defaults(load_yaml(out / "config.yaml")), with_trainer_defaults(record),
+                             last, out / "config.yaml")
+    if not worker:
+        save_yaml(record, out / "config.yaml")
     t = cfg["trainer"]
     L.seed_everything(t["seed"], workers=True, verbose=False)
     module, dm = build(cfg, dataset, progress)
@@ -89,7 +102,8 @@ def pretrain(cfg: dict, dataset: str | os.PathLike, out: str | os.PathLike, prog
     checkpoints = ModelCheckpoint(dirpath=out / "checkpoints", filename="step_{step:06d}", auto_insert_metric_name=False,
                                   every_n_train_steps=t["checkpoint_every_steps"], save_top_k=-1, save_last=True)
     trainer = L.Trainer(
-        max_steps=t["max_steps"], accelerator=t["accelerator"], devices=1, precision=t["precision"],
+        max_steps=t["max_steps"], accelerator=t["accelerator"], devices=t.get("devices", 1), strategy=t.get("strategy", "auto"),
+        num_nodes=int(t.get("num_nodes", 1)), precision=t["precision"],
         gradient_clip_val=t["gradient_clip_val"], val_check_interval=t["val_every_steps"], check_val_every_n_epoch=None,
         num_sanity_val_steps=0, logger=loggers,
         callbacks=[*callbacks, checkpoints, LandmarkPictures(out), *lightning_progress(progress)],
@@ -102,6 +116,7 @@ def pretrain(cfg: dict, dataset: str | os.PathLike, out: str | os.PathLike, prog
         raise DatasetError(dataset, f"training stopped after {trainer.global_step} of {t['max_steps']} steps",
                            "give the training split more frames than data.batch_size")
     final = out / "landmarks.ckpt"
-    trainer.save_checkpoint(final)  # whole or absent, as every checkpoint (AtomicWeightsOnlyCheckpointIO)
+    # whole or absent, as every checkpoint (AtomicWeightsOnlyCheckpointIO); every rank calls it, rank 0 writes
+    trainer.save_checkpoint(final)
     return final
 

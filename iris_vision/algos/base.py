@@ -10,6 +10,7 @@ on raw environment observations. Algorithms register by name (`@register("bc")`)
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import os
 import tempfile
@@ -78,12 +79,24 @@ class PolicyModule(L.LightningModule):
 
     def configure_optimizers(self):
         groups = [{"params": list(m.parameters()), "lr": float(lr)} for m, lr in self.param_groups()]
-        return torch.optim.Adam(groups)
+        # fused: one kernel per parameter group instead of ~10 small ops per tensor (the per-tensor
+        # loop took ~20 % of an IRIS step at robomimic's sizes); the same update to float rounding.
+        return torch.optim.Adam(groups, fused=bool(self.cfg.get("fused_adam", True)))
+
+    def precision(self, network: str):
+        """Context for one network's forward pass: autocast off (fp32) when `network` is listed in
+        algo.fp32_networks, else whatever the Trainer's precision set (bf16-mixed: bf16 matmuls)."""
+        if network in (self.cfg.get("fp32_networks") or ()):
+            return torch.autocast(self.device.type, enabled=False)
+        return contextlib.nullcontext()
 
     def optimize(self, loss: torch.Tensor) -> None:
         opt = self.optimizers()
         opt.zero_grad(set_to_none=True)
-        self.manual_backward(loss)
+        # Outside autocast, as under automatic optimisation: backward ops keep the dtypes their forward
+        # ops ran in (inside it, under bf16-mixed, an fp32 layer's backward matmuls ran in bf16).
+        with torch.autocast(self.device.type, enabled=False):
+            self.manual_backward(loss)
         opt.step()
 
     # --- acting -----------------------------------------------------------------------------
@@ -161,6 +174,7 @@ class PolicyModule(L.LightningModule):
 
     def on_save_checkpoint(self, checkpoint: dict) -> None:
         checkpoint["landmark_encoder"] = self.encoder_blob
+        checkpoint["world_size"] = self.trainer.world_size  # processes that trained it (DDP), for the record
 
     def on_load_checkpoint(self, checkpoint: dict) -> None:
         self.encoder_blob = checkpoint.get("landmark_encoder")

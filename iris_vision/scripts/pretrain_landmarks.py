@@ -10,6 +10,9 @@ last.ckpt), DIR/config.yaml (the config as run), DIR/logs/version_<i>/metrics.cs
 pictures: DIR/pictures/step_<N>.png at each validation and DIR/landmarks.png at the end. Rerun the
 same command after an interruption to resume from DIR/checkpoints/last.ckpt. SIGINT/SIGTERM stop at
 the next step boundary, save last.ckpt there and exit 130/143; finished checkpoints stay.
+
+Several processes or GPUs (Lightning DDP; gloo on CPU): --set trainer.strategy=ddp --set
+trainer.devices=N [--set trainer.num_nodes=M]. data.batch_size is per process; rank 0 alone writes DIR.
 """
 
 from __future__ import annotations
@@ -53,12 +56,13 @@ def main(argv: list[str] | None = None) -> int:
     from iris_vision.data.robomimic_hdf5 import DatasetError
     from iris_vision.training.callbacks import SaveOnInterrupt
     from landmark.checkpoints import CheckpointError
+    from landmark.distributed import is_ddp_worker
     from landmark.frames import only_camera
-    from landmark.train import pretrain
+    from landmark.train import pretrain, with_trainer_defaults
 
     overrides = args.overrides + ([f"trainer.max_steps={args.max_steps}"] if args.max_steps is not None else [])
     try:
-        cfg = apply_overrides(load_yaml(find_config(args.config)), overrides)
+        cfg = apply_overrides(with_trainer_defaults(load_yaml(find_config(args.config))), overrides)
     except (OSError, ValueError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
@@ -69,21 +73,25 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     out = Path(args.out or Path("runs") / "landmarks" / Path(args.dataset).stem)
     try:
-        check_new_output(out, inputs=[args.dataset], directory=True)
-        with output_lock(out):
-            check_frames_upright(args.dataset, cfg["data"]["camera"] or only_camera(args.dataset))
-            # SIGINT/SIGTERM wait for the end of the step (a checkpoint saved mid-step would hold half an
-            # update): SaveOnInterrupt saves last.ckpt there and raises Interrupted; the rerun resumes it.
-            with interrupts.deferred():
-                final = pretrain(cfg, args.dataset, out, progress=not args.quiet,
-                                 callbacks=[SaveOnInterrupt(out / "checkpoints" / "last.ckpt")])
+        if is_ddp_worker():  # a DDP rank other than 0 (--set trainer.strategy=ddp): rank 0 checked and locked OUT
+            final = pretrain(cfg, args.dataset, out, progress=not args.quiet)
+        else:
+            check_new_output(out, inputs=[args.dataset], directory=True)
+            with output_lock(out):
+                check_frames_upright(args.dataset, cfg["data"]["camera"] or only_camera(args.dataset))
+                # SIGINT/SIGTERM wait for the end of the step (a checkpoint saved mid-step would hold half an
+                # update): SaveOnInterrupt saves last.ckpt there and raises Interrupted; the rerun resumes it.
+                with interrupts.deferred():
+                    final = pretrain(cfg, args.dataset, out, progress=not args.quiet,
+                                     callbacks=[SaveOnInterrupt(out / "checkpoints" / "last.ckpt")])
     except SIGTERMException:  # Lightning's own stop on SIGTERM (SaveOnInterrupt saved last.ckpt): say interrupted
         raise interrupts.Interrupted(signal.SIGTERM) from None
     # CheckpointError: an unreadable checkpoints/last.ckpt, or a resume with another dataset or config
     except (DatasetError, CheckpointError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
-    print(f"wrote {final}; pictures in {out}/landmarks.png and {out}/pictures/")
+    if not is_ddp_worker():  # under DDP rank 0 wrote them, and says so once
+        print(f"wrote {final}; pictures in {out}/landmarks.png and {out}/pictures/")
     return 0
 
 

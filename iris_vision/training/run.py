@@ -9,6 +9,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import signal
 import sys
@@ -33,6 +34,7 @@ from iris_vision.data.robomimic_hdf5 import DatasetError, open_dataset
 from iris_vision.data.sequence import DataConfig, SequenceDataModule
 from iris_vision.training.callbacks import AtomicCheckpointIO, EvalCallback, Evaluate, SaveOnInterrupt
 from landmark.checkpoints import CheckpointError, load_checkpoint
+from landmark.distributed import is_ddp_worker
 from landmark.progress import lightning_progress
 
 RESUME_FIX = ("resume from an earlier checkpoint (copy checkpoints/step_<k>.ckpt over checkpoints/last.ckpt), "
@@ -89,7 +91,8 @@ def train(cfg: dict, dataset: str | os.PathLike, out: str | os.PathLike, obs_mod
     """Train into the run directory `out` (which must not be a file, the dataset say), holding OUT.lock
     meanwhile so that a second run on the same directory stops at once. With train.eval_every > 0,
     `evaluate(checkpoint path) -> metrics` scores the periodic checkpoints (eval.evaluate.rollout_evaluator
-    is the closed-loop one); training knows no evaluator of its own."""
+    is the closed-loop one); training knows no evaluator of its own. Under DDP (train.strategy,
+    train.devices) the ranks other than 0 train beside it and leave the directory to rank 0."""
     bad = config_below_minimum(cfg, {"train.batch_size": 1, "train.max_steps": 1, "train.ckpt_every": 1, "train.log_every": 1,
                                      "train.eval_every": 0, "train.num_threads": 1})
     if bad:
@@ -97,16 +100,22 @@ def train(cfg: dict, dataset: str | os.PathLike, out: str | os.PathLike, obs_mod
     if int(cfg["train"]["eval_every"]) > 0 and evaluate is None:
         raise ValueError(f"train.eval_every is {cfg['train']['eval_every']}, and no evaluate= function scores the checkpoints; "
                          "pass one (e.g. iris_vision.eval.evaluate.rollout_evaluator(cfg)), or set train.eval_every=0")
+    if is_ddp_worker():  # rank 0 checked the directory, holds its lock and wrote its config
+        return _train(cfg, dataset, Path(out), obs_mode, landmark_ckpt, resume, evaluate, progress, extra_callbacks,
+                      worker=True)
     out = check_new_output(out, inputs=[dataset], directory=True)
     with output_lock(out):
         return _train(cfg, dataset, out, obs_mode, landmark_ckpt, resume, evaluate, progress, extra_callbacks)
 
 
 def _train(cfg: dict, dataset: str | os.PathLike, out: Path, obs_mode: str, landmark_ckpt: str | os.PathLike | None,
-           resume: bool, evaluate: Evaluate | None, progress: bool, extra_callbacks: list[L.Callback]) -> PolicyModule:
+           resume: bool, evaluate: Evaluate | None, progress: bool, extra_callbacks: list[L.Callback],
+           worker: bool = False) -> PolicyModule:
     landmark_ckpt = None if landmark_ckpt is None else str(landmark_ckpt)  # a str in the hparams: weights_only loads refuse Paths
     last = out / "checkpoints" / "last.ckpt"
-    if (out / "config.yaml").exists() and not _has_progress(out):
+    if worker:  # the decision rank 0 took (the config it wrote is this run's, not an earlier one)
+        resume = resume and last.exists()
+    elif (out / "config.yaml").exists() and not _has_progress(out):
         # A start that died before its first checkpoint (kill -9, OOM) left its config and no step:
         # nothing to resume and nothing to keep, so a rerun, with or without --resume, starts it again.
         print(f"{out}: the earlier start saved no checkpoint; starting the run again from step 0", file=sys.stderr)
@@ -148,9 +157,11 @@ def _train(cfg: dict, dataset: str | os.PathLike, out: Path, obs_mode: str, land
             raise DatasetError(dataset, f"names landmark checkpoint {ckpt}, which does not exist",
                                "pass --landmark-ckpt with the encoder the landmarks were made with",
                                key="data.attrs/landmark_ckpt")
-    save_yaml(cfg, out / "config.yaml")
+    if not worker:
+        save_yaml(cfg, out / "config.yaml")
 
     callbacks: list[L.Callback] = [
+        RankSeededBatches(),
         SaveOnInterrupt(last),  # first: a signal stops training before a long training-time evaluation starts
         ModelCheckpoint(dirpath=out / "checkpoints", filename="step_{step}", every_n_train_steps=int(t["ckpt_every"]),
                         save_top_k=-1, save_last=True, auto_insert_metric_name=False),
@@ -162,7 +173,7 @@ def _train(cfg: dict, dataset: str | os.PathLike, out: Path, obs_mode: str, land
     # Checkpoints hold the state after each step, which is what resuming needs.
     warnings.filterwarnings("ignore", message=".*no pre-optimization state was saved.*")
     trainer = L.Trainer(
-        max_steps=int(t["max_steps"]), precision=t["precision"], accelerator="cpu", devices=1,
+        max_steps=int(t["max_steps"]), precision=t["precision"], **devices(t),
         logger=CSVLogger(out, name="logs"), log_every_n_steps=int(t["log_every"]), callbacks=callbacks,
         plugins=[AtomicCheckpointIO()], enable_progress_bar=progress, enable_model_summary=False,
         num_sanity_val_steps=0, limit_val_batches=0,
@@ -178,6 +189,25 @@ def _train(cfg: dict, dataset: str | os.PathLike, out: Path, obs_mode: str, land
     except SIGTERMException:  # Lightning's own stop on SIGTERM (SaveOnInterrupt saved last.ckpt): say interrupted
         raise interrupts.Interrupted(signal.SIGTERM) from None
     return model
+
+
+def devices(t: dict) -> dict:
+    """The Trainer's device settings from the `train` section: one CPU process unless train.strategy /
+    train.devices / train.num_nodes say otherwise (ddp on CPU uses gloo; configs saved before lack the keys)."""
+    return {"accelerator": t.get("accelerator", "cpu"), "devices": t.get("devices", 1), "strategy": t.get("strategy", "auto"),
+            "num_nodes": int(t.get("num_nodes", 1))}
+
+
+class RankSeededBatches(L.Callback):
+    """Under DDP each rank draws its own batches: the data module's batch stream is seeded by
+    data seed and step, the same on every rank, so ranks other than 0 offset the seed by their rank
+    (rank 0, and so a one-process run, keeps its stream). Gradients are averaged over the ranks:
+    train.batch_size is per process, the batch of one optimizer step is devices x num_nodes x it."""
+
+    def setup(self, trainer: L.Trainer, pl_module: L.LightningModule, stage: str) -> None:
+        dm = trainer.datamodule
+        if trainer.global_rank > 0 and dm is not None and hasattr(dm, "cfg"):
+            dm.cfg = dataclasses.replace(dm.cfg, seed=dm.cfg.seed + 7919 * trainer.global_rank)
 
 
 def _has_progress(out: Path) -> bool:
