@@ -49,7 +49,8 @@ def _open(path: Path) -> h5py.File:
 def split_demos(path: str | os.PathLike, train_key: str, valid_key: str) -> tuple[list[str], list[str]]:
     """Demo names of the training and held-out splits, from the file's filter keys.
 
-    Without those keys, every tenth demo (by number) is held out, so a split is reproducible.
+    A file without filter keys holds out every tenth demo (by number), so a split is reproducible;
+    one with filter keys must have the two named.
     """
     path = Path(path)
     with _open(path) as f:
@@ -60,6 +61,10 @@ def split_demos(path: str | os.PathLike, train_key: str, valid_key: str) -> tupl
                  for k in f.get("mask", {})}
     if train_key in masks and valid_key in masks:
         return masks[train_key], masks[valid_key]
+    if masks:  # filter keys named but not there: a typo would otherwise train on another split than asked
+        missing = [k for k in (train_key, valid_key) if k not in masks]
+        raise DatasetError(path, f"has no mask/{missing[0]} (its filter keys: {sorted(masks)})",
+                           "name them with --set data.train_key=KEY --set data.valid_key=KEY", key="mask")
     if len(names) < 2:
         raise DatasetError(path, f"has {len(names)} demo and no mask/{train_key} + mask/{valid_key}",
                            "held-out frames need demos of their own: add demos or filter keys")

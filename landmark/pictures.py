@@ -47,4 +47,5 @@ def save_png(path: str | os.PathLike, image: np.ndarray) -> None:
     """Write via a temporary name so a reader never sees half a file."""
     path = os.fspath(path)
     with atomic_output(path, partial=path + ".tmp.png") as tmp:  # cv2 picks the format from the suffix
-        cv2.imwrite(str(tmp), cv2.cvtColor(image, cv2.COLOR_RGB2BGR))
+        if not cv2.imwrite(str(tmp), cv2.cvtColor(image, cv2.COLOR_RGB2BGR)):  # cv2 reports a failed write by its result alone
+            raise OSError(f"{path}: the picture could not be written; fix: free disk space or choose another --out")

@@ -550,3 +550,26 @@ def test_nonsense_command_line_values_are_refused(lines, tmp_path, capsys):
     line = refused(run_experiment.main, ["--config", str(config), "--out", str(tmp_path / "exp"), "--quiet"], capsys, [lines],
                    tmp_path / "exp" / "report.md")
     assert line.startswith(f"error: {config}: 'algos': unknown algorithm 'irs'; fix: choose among ")
+
+
+def test_a_picture_the_disk_refuses_is_an_error_not_a_truncated_file(tmp_path):
+    """cv2.imwrite reports a failed write only by returning False: save_png raises, and leaves nothing."""
+    code = f"""
+import resource, signal
+import numpy as np
+from landmark.pictures import save_png
+signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+resource.setrlimit(resource.RLIMIT_FSIZE, (1000, 1000))
+save_png({str(tmp_path / "noise.png")!r}, np.random.default_rng(0).integers(0, 256, (256, 256, 3), dtype=np.uint8))
+"""
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env={**os.environ, "PYTHONPATH": str(ROOT)})
+    assert result.returncode != 0 and "the picture could not be written" in result.stderr, result.stderr
+    assert not list(tmp_path.iterdir())
+
+
+def test_pretraining_refuses_filter_keys_the_file_lacks(rendered_lift_file, tmp_path, capsys):
+    """A typo in data.train_key / data.valid_key would have trained on every tenth demo held out instead."""
+    out = tmp_path / "lm"
+    argv = ["--dataset", str(rendered_lift_file), "--out", str(out), "--quiet", *flags([*LANDMARK_TINY, "data.train_key=trian"])]
+    line = refused(pretrain_landmarks.main, argv, capsys, [rendered_lift_file], out / "landmarks.ckpt")
+    assert line.startswith(f"error: {rendered_lift_file}: 'mask': has no mask/trian (its filter keys: ['train', 'valid'])"), line

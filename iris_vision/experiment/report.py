@@ -140,6 +140,7 @@ def learning_curves(runs: list[Run], subset: str, algos: list[str], out: Path) -
 def graph_reach_paths(runs: list[Run], dataset: str | os.PathLike, subset: str, algos: list[str], out: Path,
                       max_paths: int = 20) -> bool:
     """One panel per model: its rollout paths (first seed) over the demonstrations, like the paper's Fig. 4."""
+    from iris_common.hdf5 import read
     from iris_vision.data.robomimic_hdf5 import demo_names
     from iris_vision.envs.graph_reach import GOAL, START, grid_points
     from iris_vision.eval.evaluate import read_traces
@@ -153,7 +154,7 @@ def graph_reach_paths(runs: list[Run], dataset: str | os.PathLike, subset: str, 
     if not panels:
         return False
     with h5py.File(dataset, "r") as f:
-        demos = [f["data"][n]["obs"]["agent_pos"][()] for n in demo_names(f)[:250]]
+        demos = [read(f["data"][n]["obs"]["agent_pos"]) for n in demo_names(f)[:250]]  # a damaged chunk: one line
     cols = min(3, len(panels))
     rows = -(-len(panels) // cols)
     fig, axes = plt.subplots(rows, cols, figsize=(3.2 * cols, 3.3 * rows + 0.3), dpi=120, squeeze=False)

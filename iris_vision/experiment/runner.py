@@ -181,7 +181,7 @@ def run_experiment(cfg: dict, out: str | os.PathLike, progress: bool = True) -> 
         before = yaml.safe_load(saved.read_text())
         if before != cfg:
             changed = sorted(k for k in set(before) | set(cfg) if before.get(k) != cfg.get(k))
-            raise ValueError(f"{out} holds an experiment with other settings ({changed}); choose another --out, "
+            raise ValueError(f"{out}: holds an experiment with other settings ({changed}); fix: choose another --out, "
                              "or rerun with the same config to resume it")
     else:
         save_yaml(cfg, saved)
