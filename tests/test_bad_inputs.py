@@ -562,7 +562,8 @@ signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
 resource.setrlimit(resource.RLIMIT_FSIZE, (1000, 1000))
 save_png({str(tmp_path / "noise.png")!r}, np.random.default_rng(0).integers(0, 256, (256, 256, 3), dtype=np.uint8))
 """
-    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env={**os.environ, "PYTHONPATH": str(ROOT)})
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env)
     assert result.returncode != 0 and "the picture could not be written" in result.stderr, result.stderr
     assert not list(tmp_path.iterdir())
 
