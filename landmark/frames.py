@@ -49,8 +49,8 @@ def _open(path: Path) -> h5py.File:
 def split_demos(path: str | os.PathLike, train_key: str, valid_key: str) -> tuple[list[str], list[str]]:
     """Demo names of the training and held-out splits, from the file's filter keys.
 
-    A file without filter keys holds out every tenth demo (by number), so a split is reproducible;
-    one with filter keys must have the two named.
+    Without them, every tenth demo (by number) is held out, so a split is reproducible: robomimic's
+    train/valid may be missing (a small collect has no valid split), any other name must be there.
     """
     path = Path(path)
     with _open(path) as f:
@@ -61,8 +61,8 @@ def split_demos(path: str | os.PathLike, train_key: str, valid_key: str) -> tupl
                  for k in f.get("mask", {})}
     if train_key in masks and valid_key in masks:
         return masks[train_key], masks[valid_key]
-    if masks:  # filter keys named but not there: a typo would otherwise train on another split than asked
-        missing = [k for k in (train_key, valid_key) if k not in masks]
+    missing = [k for k in (train_key, valid_key) if k not in masks and k not in ("train", "valid")]
+    if missing:  # a key named but not there: a typo would otherwise train on another split than asked
         raise DatasetError(path, f"has no mask/{missing[0]} (its filter keys: {sorted(masks)})",
                            "name them with --set data.train_key=KEY --set data.valid_key=KEY", key="mask")
     if len(names) < 2:
