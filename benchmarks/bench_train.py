@@ -81,7 +81,8 @@ def train_rates(algo: str, dataset: Path, obs_mode: str, steps: int, warmup: int
 
     cfg = load_config(algo, [], list(overrides))
     t = cfg["train"]
-    torch.set_num_threads(threads or int(t["num_threads"]))
+    if threads or t["num_threads"] is not None:
+        torch.set_num_threads(threads or int(t["num_threads"]))
     L.seed_everything(0, verbose=False)
     dm = SequenceDataModule(DataConfig(path=str(dataset), obs_mode=obs_mode, obs_keys=cfg["data"]["obs_keys"],
                                        filter_key=cfg["data"]["filter_key"], seq_length=seq_length(cfg["algo"]),

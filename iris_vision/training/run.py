@@ -127,7 +127,8 @@ def _train(cfg: dict, dataset: str | os.PathLike, out: Path, obs_mode: str, land
     # Read (weights-only) before the data load, so that a bad last.ckpt fails at once; compared below.
     resumed = load_checkpoint(last, "resume checkpoint", RESUME_FIX) if resume else None
     t = cfg["train"]
-    torch.set_num_threads(int(t["num_threads"]))
+    if t["num_threads"] is not None:
+        torch.set_num_threads(int(t["num_threads"]))
     L.seed_everything(int(t["seed"]), workers=True, verbose=False)
 
     encoder = None
