@@ -78,6 +78,10 @@ class GraphReachEnv:
     def rerenders(self) -> int:
         return 0  # drawn in numpy: no GL read-back to go wrong
 
+    @property
+    def read_back_s(self) -> float:
+        return 0.0  # drawn in numpy: nothing to read back
+
     def render(self) -> np.ndarray:
         """An upright (size, size, 3) uint8 picture: grey grid points, green goal, red agent."""
         s = self.image_size

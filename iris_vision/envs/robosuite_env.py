@@ -92,6 +92,7 @@ class RobosuiteEnv:
         self._rendered_model = None  # the MjModel the renderer mirrors; replaced on a model reload
         self._loaded_xml: str | None = None
         self._past_rerenders = 0
+        self._past_read_back_s = 0.0
         self.env.reset()
 
     # --- episode control -------------------------------------------------------------------
@@ -152,6 +153,7 @@ class RobosuiteEnv:
         if self._renderer is None or model is not self._rendered_model:
             if self._renderer is not None:
                 self._past_rerenders += self._renderer.rerenders
+                self._past_read_back_s += self._renderer.read_back_s
                 self._renderer.close()
             xml = with_camera(self.model_xml(), self.env_args["env_name"], self.render_spec.camera)
             self._renderer = SceneRenderer(xml, self.render_spec)
@@ -163,6 +165,11 @@ class RobosuiteEnv:
     def rerenders(self) -> int:
         """Corrupt read-backs caught and re-rendered so far."""
         return self._past_rerenders + (0 if self._renderer is None else self._renderer.rerenders)
+
+    @property
+    def read_back_s(self) -> float:
+        """Seconds spent reading frames back from GL so far (the rest of render() is drawing)."""
+        return self._past_read_back_s + (0.0 if self._renderer is None else self._renderer.read_back_s)
 
     @property
     def action_dim(self) -> int:

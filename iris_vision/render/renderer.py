@@ -9,6 +9,7 @@ frame depends only on the state, whichever path produced it.
 from __future__ import annotations
 
 import atexit
+import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -88,6 +89,7 @@ class SceneRenderer:
     def __init__(self, xml: str, spec: RenderSpec = RenderSpec()):
         self.spec = spec
         self.rerenders = 0
+        self.read_back_s = 0.0  # seconds in mjr_readPixels and the flip, for the rollout's time breakdown
         render_xml = simplify_model_xml(xml, spec.quality) if spec.fast else xml
         self.model = mujoco.MjModel.from_xml_string(render_xml)
         # An off-screen buffer of exactly the frame's size: robosuite's 640x480 default makes llvmpipe
@@ -141,8 +143,12 @@ class SceneRenderer:
             self.model, self.data, self._option, self._perturb, self._camera, mujoco.mjtCatBit.mjCAT_ALL, self._scene
         )
         mujoco.mjr_render(self._viewport, self._scene, self._context)
+        mujoco.mjr_finish()  # the rasteriser ends here, not inside the read-back, so read_back_s is the copy alone
+        start = time.perf_counter()
         mujoco.mjr_readPixels(self._pixels, None, self._viewport, self._context)
-        return self._pixels[::-1].copy()  # OpenGL reads bottom-up; store upright
+        frame = self._pixels[::-1].copy()  # OpenGL reads bottom-up; store upright
+        self.read_back_s += time.perf_counter() - start
+        return frame
 
     def render(self, retries: int = 3) -> np.ndarray:
         """The current frame, upright. A corrupt read-back is re-rendered (counted in `rerenders`)."""
