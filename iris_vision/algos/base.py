@@ -131,9 +131,11 @@ class PolicyModule(L.LightningModule):
     @torch.no_grad()
     def select_action(self, obs: dict[str, Any] | np.ndarray) -> np.ndarray:
         was_training = self.training
-        self.eval()
+        if was_training:  # train()/eval() walk every submodule: not on each step of a rollout, which is in eval mode
+            self.eval()
         actions = self._act(self.normalize(self.flat_obs(obs))).float().clamp(-1.0, 1.0)
-        self.train(was_training)
+        if was_training:
+            self.train()
         return actions.cpu().numpy()
 
     # --- the landmark encoder, for image policies --------------------------------------------
