@@ -10,6 +10,7 @@ Importing this package loads neither robosuite nor mujoco.
 
 from __future__ import annotations
 
+from collections.abc import Collection
 from types import ModuleType
 from typing import TYPE_CHECKING
 
@@ -36,8 +37,10 @@ def trace_key(env_args: dict) -> str:
     return task_module(env_args).TRACE_KEY
 
 
-def make_env(env_args: dict, render: RenderSpec | None = None):
-    """The environment `env_args` describe; `render` sets how its frames are drawn (None: it never renders)."""
+def make_env(env_args: dict, render: RenderSpec | None = None, keys: Collection[str] | None = None):
+    """The environment `env_args` describe; `render` sets how its frames are drawn (None: it never
+    renders); `keys`, the observations the caller reads (None: all), lets a robosuite task compute
+    only those (Graph Reach's observation is its position alone)."""
     if is_graph_reach(env_args):
         size = {"image_size": render.size} if render is not None else {}
         return graph_reach.GraphReachEnv(**env_args.get("env_kwargs", {}), **size)
@@ -45,4 +48,4 @@ def make_env(env_args: dict, render: RenderSpec | None = None):
     # picks the GL backend first, which must happen before mujoco loads).
     from iris_vision.envs.robosuite_env import RobosuiteEnv
 
-    return RobosuiteEnv(env_args, render=render)
+    return RobosuiteEnv(env_args, render=render, keys=keys)

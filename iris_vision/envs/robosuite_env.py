@@ -11,6 +11,7 @@ import contextlib
 import copy
 import inspect
 import logging
+from collections.abc import Collection
 
 import numpy as np
 
@@ -73,10 +74,46 @@ def _seeded_default_rng(seed: int):
         np.random.default_rng = original
 
 
+class _CacheReads(dict):
+    """A copy of robosuite's observation cache that records which entries a sensor looks up."""
+
+    def __init__(self, cache: dict):
+        super().__init__(cache)
+        self.read: set[str] = set()
+
+    def __contains__(self, key) -> bool:
+        self.read.add(key)
+        return super().__contains__(key)
+
+    def __getitem__(self, key):
+        self.read.add(key)
+        return super().__getitem__(key)
+
+
+def needed_observables(observables: dict, cache: dict, keys: Collection[str]) -> set[str] | None:
+    """The observables that observations `keys` need: those named, those of a named modality's
+    concatenation (`object-state`: every `object` observable), and, in turn, those whose cached
+    values their sensors read (Lift's gripper_to_cube_pos reads robot0_eef_pos). None (all are
+    needed) when a sensor reads a cache entry that no observable names: another sensor writes it."""
+    keep = {name for name, o in observables.items() if name in keys or f"{o.modality}-state" in keys}
+    todo = list(keep)
+    while todo:
+        probe = _CacheReads(cache)  # the full cache: a sensor's reads may stop at the first missing entry
+        observables[todo.pop()]._sensor(probe)
+        if not probe.read <= observables.keys():
+            return None
+        todo += probe.read - keep
+        keep |= probe.read
+    return keep
+
+
 class RobosuiteEnv:
     """A robosuite task with flattened-state access, robomimic-style resets and upright frames."""
 
-    def __init__(self, env_args: dict, render: RenderSpec | None = None, model_seed: int = 0):
+    def __init__(self, env_args: dict, render: RenderSpec | None = None, model_seed: int = 0,
+                 keys: Collection[str] | None = None):
+        """`keys`: the observations the caller reads from reset() and step() (None: all), so that
+        robosuite computes only the observables they need; the others are absent from them."""
         import robosuite
 
         if env_args.get("type", ROBOSUITE_ENV_TYPE) != ROBOSUITE_ENV_TYPE:
@@ -94,6 +131,16 @@ class RobosuiteEnv:
         self._past_rerenders = 0
         self._past_read_back_s = 0.0
         self.env.reset()
+        if keys is not None:
+            self._compute_only(keys)
+
+    def _compute_only(self, keys: Collection[str]) -> None:
+        # robosuite updates every enabled observable at each physics substep (25 per Lift step) and
+        # computes each one once per step, whether or not anyone reads it.
+        observables = self.env._observables
+        keep = needed_observables(observables, self.env._obs_cache, keys)
+        for name in observables.keys() - keep if keep is not None else ():
+            self.env.modify_observable(name, "enabled", False)
 
     # --- episode control -------------------------------------------------------------------
     def reset(self, seed: int | None = None) -> dict[str, np.ndarray]:
