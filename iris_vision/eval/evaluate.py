@@ -21,7 +21,7 @@ from iris_vision import envs, interrupts
 from iris_vision.eval.config import EvalConfig, task_horizon
 from iris_vision.eval.metrics import EpisodeResult, summarize
 from iris_vision.eval.pool import run_pool
-from iris_vision.eval.rollout import GroupResult, PolicySource, Runner, check_obs_mode, load_source
+from iris_vision.eval.rollout import PHASES, GroupResult, PolicySource, Runner, check_obs_mode, load_source
 from iris_vision.eval.video import contact_sheet
 from iris_vision.gl_backend import select_backend
 from landmark.progress import progress_bar
@@ -35,6 +35,7 @@ class Evaluation:
     sheet_rows: dict[int, np.ndarray] = field(default_factory=dict)  # episode index -> annotated thumbnails
     trace_key: str | None = None
     horizon: int = 0
+    seconds: dict[str, float] = field(default_factory=dict)  # phase -> seconds of the episode loops, all groups (PHASES)
 
 
 class _Tally:
@@ -98,7 +99,8 @@ def evaluate(source: PolicySource, cfg: EvalConfig | None = None, env_args: dict
     results = sorted((r for g in done for r in g.episodes), key=lambda r: r.index)
     traces = {k: v for g in done for k, v in g.traces.items()}
     sheet = {k: v for g in done for k, v in g.sheet_rows.items()}
-    return Evaluation(summarize(results, wall), results, traces, sheet, envs.trace_key(env_args), horizon)
+    seconds = {p: sum(g.seconds.get(p, 0.0) for g in done) for p in PHASES}
+    return Evaluation(summarize(results, wall), results, traces, sheet, envs.trace_key(env_args), horizon, seconds)
 
 
 def _json_safe(x):

@@ -1,9 +1,10 @@
 """One group of evaluation episodes, stepped in lockstep: the policy, its observations, the episode loop.
 
 Episode i of an evaluation uses seed `seed + i`, so every model faces the same task instances.
-Episodes run in fixed groups of `num_envs` environments stepped in lockstep (one batched policy
-call per step); group k is always episodes k*num_envs .. and its torch generator is seeded from
-its first episode's seed, so the results do not depend on how many workers share the groups.
+Episodes run in fixed groups of `num_envs` environments stepped in lockstep (per step, one encoder
+call on the live environments' stacked frames and one batched policy call); group k is always
+episodes k*num_envs .. and its torch generator is seeded from its first episode's seed, so the
+results do not depend on how many workers share the groups.
 
 Observations are what the policy was trained on, by the observation mode its checkpoint records:
 low-dim state keys, or, for `--obs image` policies, a frame rendered live with the camera/size/
@@ -103,15 +104,26 @@ class Observer:
         else:  # frames only for videos
             self.render = RenderSpec(**asked)
 
-    def observe(self, envs: list, raw: list[dict]) -> tuple[dict[str, np.ndarray], np.ndarray | None]:
-        """({key: (n, ...)}, frames (n, H, W, 3) or None) for these environments; the policy
-        concatenates the keys in its checkpoint's order."""
+    def frames(self, envs: list) -> np.ndarray | None:
+        """(n, H, W, 3) frames of these environments for an image policy, None for a low-dim one."""
+        return np.stack([env.render() for env in envs]) if self.image else None
+
+    def assemble(self, raw: list[dict], frames: np.ndarray | None) -> dict[str, np.ndarray]:
+        """{key: (n, ...)} from the step observations and, for an image policy, its frames, encoded
+        in one encoder call for the whole batch; the policy concatenates the keys in its checkpoint's order."""
         obs = {k: np.stack([np.asarray(o[k] if k in o else o[self.aliases.get(k, k)]) for o in raw]) for k in self.low_dim_keys}
-        if not self.image:
-            return obs, None
-        frames = np.stack([env.render() for env in envs])
-        obs["landmarks"] = self.encoder(frames).cpu().numpy()
-        return obs, frames
+        if frames is not None:
+            obs[LANDMARK_KEY] = self.encoder(frames).cpu().numpy()
+        return obs
+
+    def observe(self, envs: list, raw: list[dict]) -> tuple[dict[str, np.ndarray], np.ndarray | None]:
+        """(assemble()'s batch, frames or None) for these environments."""
+        frames = self.frames(envs)
+        return self.assemble(raw, frames), frames
+
+    def env_keys(self) -> set[str]:
+        """The environment's observations that assemble() reads, under either of a key's names."""
+        return {name for k in self.low_dim_keys for name in (k, self.aliases.get(k, k))}
 
     def goal_landmarks(self, goal: np.ndarray | None) -> np.ndarray | None:
         """The landmark coordinates of a held goal (D,) in the policy's observation space, or None."""
@@ -149,14 +161,43 @@ class RolloutSettings:
     precision: str = "32"
 
 
+# The phases a group's time is split into (PhaseClock), in the order a step runs them: drawing the
+# frames (kinematics included), reading them back from GL, the observation batch (the landmark
+# encoder, one call for all live environments), the policy, env.step (robosuite's controller,
+# physics and observables), recording for videos, progress reports (a pipe message in a worker),
+# and the loop's own work between them.
+PHASES = ("render", "read-back", "encode", "policy", "physics", "video", "pipes", "bookkeeping")
+
+
+class PhaseClock:
+    """Where a group's time goes: each lap adds the seconds since the last lap to the phase it names,
+    so the phases add up to the loop's wall time (benchmarks/bench_eval.py prints them per step)."""
+
+    def __init__(self) -> None:
+        self.seconds = dict.fromkeys(PHASES, 0.0)
+        self._last = time.perf_counter()
+
+    def lap(self, phase: str) -> None:
+        now = time.perf_counter()
+        self.seconds[phase] += now - self._last
+        self._last = now
+
+    def move(self, seconds: float, source: str, to: str) -> None:
+        """Count `seconds` already lapped as `source` as `to` instead (a part the lap's code timed itself)."""
+        self.seconds[source] -= seconds
+        self.seconds[to] += seconds
+
+
 @dataclass
 class GroupResult:
     """One group's episodes, their traces {index: (T+1, d)} and contact-sheet rows {index: images};
-    `traceback` when an exception ended the group (its episodes are then errors)."""
+    `seconds` {phase: s} of its episode loop (PHASES); `traceback` when an exception ended the
+    group (its episodes are then errors)."""
 
     episodes: list[EpisodeResult]
     traces: dict[int, np.ndarray] = field(default_factory=dict)
     sheet_rows: dict[int, np.ndarray] = field(default_factory=dict)
+    seconds: dict[str, float] = field(default_factory=dict)
     traceback: str | None = None
 
 
@@ -169,6 +210,7 @@ def run_group(policy, observer: Observer, envs: list, items: list[tuple[int, int
     horizon, trace_key = settings.horizon, settings.trace_key
     n = len(items)
     start = time.perf_counter()
+    clock = PhaseClock()
     raw = [env.reset(seed=seed) for env, (_, seed) in zip(envs, items)]
     torch.manual_seed(items[0][1])  # goal and action samples repeat with the seed
     policy.reset()
@@ -185,27 +227,44 @@ def run_group(policy, observer: Observer, envs: list, items: list[tuple[int, int
     def held(i: int) -> np.ndarray | None:
         return observer.goal_landmarks(goal[i] if goal is not None else None)
 
+    clock.lap("physics")  # the resets
     for t in range(horizon):
         rows = np.flatnonzero(active)
-        obs, frames = observer.observe([envs[i] for i in rows], [raw[i] for i in rows])
+        live = [envs[i] for i in rows]
+        read_back = sum(env.read_back_s for env in live)
+        clock.lap("bookkeeping")
+        frames = observer.frames(live)
+        clock.lap("render")
+        clock.move(sum(env.read_back_s for env in live) - read_back, "render", "read-back")
+        obs = observer.assemble([raw[i] for i in rows], frames)
+        clock.lap("encode")
         for k, v in obs.items():
             if k not in batch:
                 batch[k] = np.zeros((n, *v.shape[1:]), v.dtype)
             batch[k][rows] = v
+        clock.lap("bookkeeping")
         with torch.autocast("cpu", dtype=torch.bfloat16, enabled=settings.precision == "bf16"):
             actions = policy.select_action(batch)
-        goal = current_goal(policy)
-        for j, i in enumerate(rows):
-            if i in recs and t % recs[i].stride == 0:
-                recs[i].add(envs[i], frames[j] if frames is not None else None, batch.get("landmarks", [None] * n)[i], held(i))
+        clock.lap("policy")
+        if recs:  # the held goal is drawn in the videos only
+            goal = current_goal(policy)
+            for j, i in enumerate(rows):
+                if i in recs and t % recs[i].stride == 0:
+                    recs[i].add(envs[i], frames[j] if frames is not None else None, batch.get(LANDMARK_KEY, [None] * n)[i],
+                                held(i))
+            clock.lap("video")
+        for i in rows:
             raw[i], _, ok, _ = envs[i].step(actions[i])
+            clock.lap("physics")
             length[i] += 1
             if trace_key:
                 traces[i].append(np.asarray(raw[i][trace_key], np.float32))
             if ok or length[i] == horizon:
                 success[i], active[i], ended[i] = ok, False, time.perf_counter()
+            clock.lap("bookkeeping")
         if on_steps is not None and (t + 1) % PROGRESS_EVERY == 0:
             on_steps(PROGRESS_EVERY * len(rows))
+            clock.lap("pipes")
         if not active.any():
             break
     results = [EpisodeResult(index, seed, bool(success[i]), int(length[i]), float(ended[i] - start))
@@ -213,9 +272,9 @@ def run_group(policy, observer: Observer, envs: list, items: list[tuple[int, int
     sheet = {}
     for i, rec in recs.items():
         obs, frames = observer.observe([envs[i]], [raw[i]])  # the final state, success included
-        rec.add(envs[i], frames[0] if frames is not None else None, obs.get("landmarks", [None])[0], held(i))
+        rec.add(envs[i], frames[0] if frames is not None else None, obs.get(LANDMARK_KEY, [None])[0], held(i))
         sheet[items[i][0]] = _write_video(rec, results[i], settings.video_dir)
-    return GroupResult(results, {items[i][0]: np.stack(v) for i, v in traces.items()}, sheet)
+    return GroupResult(results, {items[i][0]: np.stack(v) for i, v in traces.items()}, sheet, clock.seconds)
 
 
 def _write_video(rec: _Recording, result: EpisodeResult, video_dir: str | None) -> np.ndarray:
@@ -240,9 +299,15 @@ class Runner:
                                         envs.trace_key(env_args), cfg.precision)
         self.envs: list = []
 
+    def make_env(self):
+        """An environment as this runner's episodes run in (benchmarks/bench_eval.py's baseline is built so, too):
+        it computes only the observations the policy and the traces read."""
+        keys = self.observer.env_keys() | ({self.settings.trace_key} if self.settings.trace_key else set())
+        return envs.make_env(self.env_args, self.observer.render, keys)
+
     def ensure_envs(self, n: int) -> None:
         while len(self.envs) < n:
-            self.envs.append(envs.make_env(self.env_args, self.observer.render))
+            self.envs.append(self.make_env())
 
     def close_envs(self) -> None:
         for env in self.envs:
