@@ -8,7 +8,7 @@ num_envs: 10          # episodes stepped in lockstep per group (one batched poli
 video: 0
 fast_render: null     # null: as the training frames were made (the checkpoint's render_spec); true/false to force
 max_error_mm: null
-precision: "32"       # "bf16": policy under bf16 autocast (faster IRIS re-planning on AMX CPUs; benchmarks/bench_eval.py)
+precision: "32"       # "bf16": landmark encoder and policy under bf16 autocast (~2x faster encoding, faster IRIS re-planning on AMX CPUs; benchmarks/bench_eval.py)
 hang_timeout_s: 600    # seconds a worker may go without progress before it is killed (its episodes: errors)
 horizons:             # by robosuite env_name; scripted demos: Lift 82-682 steps (mean 221), Graph Reach 1823-9138
   Lift: 500

@@ -31,7 +31,7 @@ class EvalConfig:
     out: str | None = None  # where videos go (the caller writes metrics.json)
     fast_render: bool | None = _PROTOCOL["fast_render"]  # None: as the training frames were rendered (their render_spec)
     max_error_mm: float | None = _PROTOCOL["max_error_mm"]
-    precision: str = _PROTOCOL["precision"]  # "bf16": the policy acts under bf16 autocast
+    precision: str = _PROTOCOL["precision"]  # "bf16": the landmark encoder and the policy run under bf16 autocast
     obs: str | None = None  # the observation mode the policy must have been trained with; None: whatever its checkpoint says
     backend: str = "auto"  # OpenGL backend: auto, egl, osmesa
     hang_timeout_s: float | None = _PROTOCOL["hang_timeout_s"]  # a worker silent this long is killed; its group ends in errors

@@ -16,6 +16,7 @@ proprioception keys from the environment's step observation, as low-dim policies
 
 from __future__ import annotations
 
+import functools
 import os
 import time
 import traceback
@@ -158,7 +159,7 @@ class RolloutSettings:
     record: frozenset[int] = frozenset()  # episode indices whose frames become a video and a contact-sheet row
     video_dir: str | None = None  # None: the recorded episodes give contact-sheet rows only
     trace_key: str | None = None  # the observation kept per step for path plots
-    precision: str = "32"
+    precision: str = "32"  # "bf16": the encoder and the policy run under bf16 autocast
 
 
 # The phases a group's time is split into (PhaseClock), in the order a step runs them: drawing the
@@ -209,6 +210,7 @@ def run_group(policy, observer: Observer, envs: list, items: list[tuple[int, int
     keeps its last observation in the batch (the policy's batch shape stays fixed) but is not stepped."""
     horizon, trace_key = settings.horizon, settings.trace_key
     n = len(items)
+    autocast = functools.partial(torch.autocast, "cpu", dtype=torch.bfloat16, enabled=settings.precision == "bf16")
     start = time.perf_counter()
     clock = PhaseClock()
     raw = [env.reset(seed=seed) for env, (_, seed) in zip(envs, items)]
@@ -236,14 +238,15 @@ def run_group(policy, observer: Observer, envs: list, items: list[tuple[int, int
         frames = observer.frames(live)
         clock.lap("render")
         clock.move(sum(env.read_back_s for env in live) - read_back, "render", "read-back")
-        obs = observer.assemble([raw[i] for i in rows], frames)
+        with autocast():  # bf16 convolutions encode ~2x faster, the landmarks within 0.2 px of fp32's
+            obs = observer.assemble([raw[i] for i in rows], frames)
         clock.lap("encode")
         for k, v in obs.items():
             if k not in batch:
                 batch[k] = np.zeros((n, *v.shape[1:]), v.dtype)
             batch[k][rows] = v
         clock.lap("bookkeeping")
-        with torch.autocast("cpu", dtype=torch.bfloat16, enabled=settings.precision == "bf16"):
+        with autocast():
             actions = policy.select_action(batch)
         clock.lap("policy")
         if recs:  # the held goal is drawn in the videos only
@@ -301,9 +304,13 @@ class Runner:
 
     def make_env(self):
         """An environment as this runner's episodes run in (benchmarks/bench_eval.py's baseline is built so, too):
-        it computes only the observations the policy and the traces read."""
+        it computes only the observations the policy and the traces read, and, for an image policy,
+        has its renderer already (made at the first frame, ~1.5 s: here, not in a group's time)."""
         keys = self.observer.env_keys() | ({self.settings.trace_key} if self.settings.trace_key else set())
-        return envs.make_env(self.env_args, self.observer.render, keys)
+        env = envs.make_env(self.env_args, self.observer.render, keys)
+        if self.observer.image:
+            env.render()
+        return env
 
     def ensure_envs(self, n: int) -> None:
         while len(self.envs) < n:
