@@ -145,3 +145,19 @@ def test_residual_goals_are_scaled_displacements(lines, tmp_path):
     s, g = torch.randn(5, 2), torch.randn(5, 2)
     torch.testing.assert_close(model.from_code(model.to_code(g, s), s), g)
     assert model.propose_goals(s).shape == (5, 2)
+
+
+def test_select_action_acts_in_eval_mode_and_leaves_the_mode_it_found():
+    from iris_vision.algos import algo_class
+    from iris_vision.data.observations import ObsSpec
+
+    spec = ObsSpec(mode="low_dim", keys=["agent_pos"], dims=[2]).to_dict()
+    policy = algo_class("bcq")(algo=tiny_config("bcq")["algo"], spec=spec, action_dim=2, env_args={})
+    seen = []
+    policy.actor.register_forward_hook(lambda module, args, out: seen.append(module.training))
+    obs = np.zeros((3, 2), np.float32)
+    for mode in (True, False):  # training (an in-training evaluation), then eval (a rollout)
+        policy.train(mode)
+        policy.select_action(obs)
+        assert seen.pop() is False  # acted in eval mode
+        assert all(m.training is mode for m in policy.modules())  # and left every module as it was
