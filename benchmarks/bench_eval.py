@@ -28,7 +28,9 @@ Its last rows: the total, env steps/s, and the overhead over the bare loop in % 
 <= 10 %). Then the encoder and policy alone, and worker scaling: steps/s in wall clock (start-up
 included) and in episodes (steps / the workers' loop time shared out evenly), and the speed-up over the
 first row. Ratios are within this run; the machine's load average is printed, since it moves
-every figure.
+every figure. LP_NUM_THREADS is 0 unless set (llvmpipe rasterises in the calling thread), in every
+loop and worker alike, so that the columns compare like with like; an evaluation outside this
+benchmark gives each worker cores // workers rasteriser threads.
 """
 
 from __future__ import annotations
