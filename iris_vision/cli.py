@@ -1,8 +1,21 @@
-"""What the scripts share about their command lines: counts that argparse's `type=int` lets through."""
+"""What the scripts share about their command lines: how a refusal ends, and counts that argparse's
+`type=int` lets through."""
 
 from __future__ import annotations
 
 import argparse
+import sys
+
+BAD_INPUT = 2  # the exit status of a refusal (bad input, bad config); 3 is kept for episodes that ended in errors
+
+
+def fail(problem: object, status: int = BAD_INPUT) -> int:
+    """Print `error: <problem>` to stderr, one line, and return the exit status for main() to return.
+
+    Every script ends a refusal this way, so that its message and status have one form for the user,
+    the tests and a calling shell alike."""
+    print(f"error: {problem}", file=sys.stderr)
+    return status
 
 
 def below_minimum(args: argparse.Namespace, **minimum: int) -> str | None:

@@ -574,3 +574,9 @@ def test_pretraining_refuses_filter_keys_the_file_lacks(rendered_lift_file, tmp_
     argv = ["--dataset", str(rendered_lift_file), "--out", str(out), "--quiet", *flags([*LANDMARK_TINY, "data.train_key=trian"])]
     line = refused(pretrain_landmarks.main, argv, capsys, [rendered_lift_file], out / "landmarks.ckpt")
     assert line.startswith(f"error: {rendered_lift_file}: 'mask': has no mask/trian (its filter keys: ['train', 'valid'])"), line
+
+
+def test_every_program_refuses_through_cli_fail():
+    """One form and status for a refusal: no program prints its own `error:` line; iris_vision.cli.fail does."""
+    for path in sorted((ROOT / "iris_vision" / "scripts").glob("*.py")):
+        assert '"error: ' not in path.read_text(), f"{path}: print the refusal with iris_vision.cli.fail"

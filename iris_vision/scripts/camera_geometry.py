@@ -18,6 +18,8 @@ import sys
 
 import numpy as np
 
+from iris_vision.cli import fail
+
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -40,8 +42,7 @@ def main(argv: list[str] | None = None) -> int:
             xml = f["data"][names[0]].attrs["model_file"]
             states = np.concatenate([read(f["data"][n]["states"], np.s_[:: args.every]) for n in names])
     except DatasetError as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
+        return fail(e)
     model = mujoco.MjModel.from_xml_string(with_camera(xml, env_name, args.camera))
     data = mujoco.MjData(model)
     site = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, "gripper0_right_grip_site")

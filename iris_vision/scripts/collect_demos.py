@@ -18,6 +18,7 @@ import argparse
 import os
 import sys
 
+from iris_vision.cli import below_minimum, fail
 from iris_vision.interrupts import exits_on_signals
 
 DEFAULT_DEMOS = {"lift": 137, "can": 225, "graph_reach": 250}
@@ -37,12 +38,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", required=True)
     args = p.parse_args(argv)
 
-    from iris_vision.cli import below_minimum
-
     bad = below_minimum(args, num_demos=1, steps=1)
     if bad:
-        print(f"error: {bad}", file=sys.stderr)
-        return 2
+        return fail(bad)
 
     from iris_vision.demos.collect import CollectSpec, collect
 
@@ -51,8 +49,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         report = collect(spec, num, args.out, workers=args.workers, progress=not args.quiet)
     except (ValueError, RuntimeError) as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
+        return fail(e)
     print(f"wrote {report.kept} demos ({report.transitions} transitions) to {args.out}; "
           f"demonstrator success rate {report.kept}/{report.attempted} = {100 * report.success_rate:.0f} %")
     return 0

@@ -9,6 +9,8 @@ from __future__ import annotations
 import argparse
 import sys
 
+from iris_vision.cli import below_minimum, fail
+
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -19,12 +21,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--per-demo", type=int, default=6)
     args = p.parse_args(argv)
 
-    from iris_vision.cli import below_minimum
-
     bad = below_minimum(args, demos=1, per_demo=1)
     if bad:
-        print(f"error: {bad}", file=sys.stderr)
-        return 2
+        return fail(bad)
 
     from iris_common.files import atomic_output, check_new_output, output_lock
     from iris_vision.data.robomimic_hdf5 import DatasetError, open_dataset
@@ -41,8 +40,7 @@ def main(argv: list[str] | None = None) -> int:
             with atomic_output(args.out) as tmp:
                 write_png(sheet, tmp)
     except DatasetError as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
+        return fail(e)
     print(f"wrote {args.out}")
     return 0
 

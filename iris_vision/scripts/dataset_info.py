@@ -14,6 +14,8 @@ import argparse
 import sys
 from pathlib import Path
 
+from iris_vision.cli import fail
+
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -44,8 +46,7 @@ def main(argv: list[str] | None = None) -> int:
                 with atomic_output(pictures[-1]) as tmp:
                     graph_reach_paths(f, tmp)
     except DatasetError as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
+        return fail(e)
     print("wrote " + ", ".join(str(p) for p in pictures))
     return 0
 

@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 import sys
 
+from iris_vision.cli import fail
 from iris_vision.interrupts import exits_on_signals
 
 
@@ -33,8 +34,7 @@ def main(argv: list[str] | None = None) -> int:
         encoder = LandmarkEncoder.load(args.ckpt, args.device)
         frames = encode_dataset(encoder, args.dataset, args.out, progress=not args.quiet)
     except (OSError, ValueError) as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
+        return fail(e)
     print(f"wrote {args.out}: obs/landmarks for {frames} frames ({encoder.code_dim}-D) from {args.ckpt}")
     return 0
 

@@ -27,6 +27,7 @@ import sys
 from dataclasses import asdict
 from pathlib import Path
 
+from iris_vision.cli import below_minimum, fail
 from iris_vision.data.observations import OBS_MODES
 from iris_vision.interrupts import exits_on_signals
 
@@ -53,12 +54,9 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     os.environ.setdefault("OMP_NUM_THREADS", "1")
 
-    from iris_vision.cli import below_minimum
-
     bad = below_minimum(args, episodes=1, horizon=1, workers=0, video=0)
     if bad:
-        print(f"error: {bad}", file=sys.stderr)
-        return 2
+        return fail(bad)
 
     import yaml
 
@@ -84,8 +82,7 @@ def main(argv: list[str] | None = None) -> int:
                 # In the try: a disk that refuses metrics.json or the videos is one line too.
                 path = write_outputs(ev, out, {"checkpoint": str(ckpt), "seed": cfg.seed, "horizon": ev.horizon})
         except (EvaluationError, DatasetError, FileNotFoundError, KeyError, ValueError) as e:
-            print(f"error: {e}", file=sys.stderr)
-            return 2
+            return fail(e)
         print(f"{ckpt}: {one_line(ev.metrics)} -> {path}", flush=True)
         m = ev.metrics
         rows.append(f"| {ckpt} | {m['success_rate']:.1f} | {length_text(m)} | {m['task_return']:.1f} | {m['errors']} |")

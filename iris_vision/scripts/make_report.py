@@ -12,6 +12,8 @@ from __future__ import annotations
 import argparse
 import sys
 
+from iris_vision.cli import fail
+
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -22,8 +24,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         out = make_report(args.run_dir)
     except (FileNotFoundError, KeyError, ValueError) as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
+        return fail(e)
     print(out.read_text())
     print(f"wrote {out}")
     return 0

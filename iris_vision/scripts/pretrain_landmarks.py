@@ -22,6 +22,7 @@ import signal
 import sys
 from pathlib import Path
 
+from iris_vision.cli import below_minimum, config_below_minimum, fail
 from iris_vision.interrupts import exits_on_signals
 
 
@@ -37,12 +38,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--quiet", action="store_true")
     args = p.parse_args(argv)
 
-    from iris_vision.cli import below_minimum, config_below_minimum
-
     bad = below_minimum(args, max_steps=1)
     if bad:
-        print(f"error: {bad}", file=sys.stderr)
-        return 2
+        return fail(bad)
 
     # iris_vision for what landmark/ must not know (robots, renders): the output's lock, the frames'
     # orientation against a render of the dataset's own first state, and how a signal ends a script.
@@ -64,13 +62,11 @@ def main(argv: list[str] | None = None) -> int:
     try:
         cfg = apply_overrides(with_trainer_defaults(load_yaml(find_config(args.config))), overrides)
     except (OSError, ValueError) as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
+        return fail(e)
     bad = config_below_minimum(cfg, {"data.batch_size": 1, "data.image_size": 8, "data.valid_frames": 1, "model.num_landmarks": 1,
                                      "trainer.max_steps": 1, "trainer.val_every_steps": 1, "trainer.checkpoint_every_steps": 1})
     if bad:
-        print(f"error: {bad}", file=sys.stderr)
-        return 2
+        return fail(bad)
     out = Path(args.out or Path("runs") / "landmarks" / Path(args.dataset).stem)
     try:
         if is_ddp_worker():  # a DDP rank other than 0 (--set trainer.strategy=ddp): rank 0 checked and locked OUT
@@ -88,8 +84,7 @@ def main(argv: list[str] | None = None) -> int:
         raise interrupts.Interrupted(signal.SIGTERM) from None
     # CheckpointError: an unreadable checkpoints/last.ckpt, or a resume with another dataset or config
     except (DatasetError, CheckpointError) as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
+        return fail(e)
     if not is_ddp_worker():  # under DDP rank 0 wrote them, and says so once
         print(f"wrote {final}; pictures in {out}/landmarks.png and {out}/pictures/")
     return 0

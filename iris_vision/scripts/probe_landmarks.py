@@ -16,6 +16,7 @@ import argparse
 import sys
 from pathlib import Path
 
+from iris_vision.cli import fail
 from iris_vision.interrupts import exits_on_signals
 
 
@@ -59,8 +60,7 @@ def main(argv: list[str] | None = None) -> int:
             with atomic_output(out) as tmp:
                 tmp.write_text(table + "\n")
     except (OSError, ValueError) as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
+        return fail(e)
     print(table)
     print(f"wrote {out}")
     return 0

@@ -17,6 +17,7 @@ import argparse
 import os
 import sys
 
+from iris_vision.cli import below_minimum, fail
 from iris_vision.interrupts import exits_on_signals
 
 
@@ -38,20 +39,16 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     args = p.parse_args(argv)
 
-    from iris_vision.cli import below_minimum
-
     bad = below_minimum(args, size=1, workers=1)
     if bad:
-        print(f"error: {bad}", file=sys.stderr)
-        return 2
+        return fail(bad)
 
     from iris_vision.gl_backend import RenderBackendError, select_backend
 
     try:
         backend = select_backend(args.backend)
     except RenderBackendError as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
+        return fail(e)
 
     from iris_vision.data.robomimic_hdf5 import DatasetError
     from iris_vision.datasets.render_frames import render_dataset
@@ -64,12 +61,10 @@ def main(argv: list[str] | None = None) -> int:
         try:
             encoder = LandmarkEncoder.load(args.landmark_ckpt)
         except (OSError, ValueError) as e:
-            print(f"error: {e}", file=sys.stderr)
-            return 2
+            return fail(e)
         if (args.camera or encoder.camera) != encoder.camera or (args.size or encoder.image_size) != encoder.image_size:
-            print(f"error: --landmark-ckpt {args.landmark_ckpt} reads {encoder.camera} {encoder.image_size}px frames, "
-                  f"but --camera {camera} --size {size} was asked; fix: drop --camera/--size", file=sys.stderr)
-            return 2
+            return fail(f"--landmark-ckpt {args.landmark_ckpt} reads {encoder.camera} {encoder.image_size}px frames, "
+                        f"but --camera {camera} --size {size} was asked; fix: drop --camera/--size")
         camera, size = encoder.camera, int(encoder.image_size)
     spec = RenderSpec(camera=camera, size=size, fast=not args.full_meshes,
                       max_error_mm=args.max_error_mm)
@@ -79,8 +74,7 @@ def main(argv: list[str] | None = None) -> int:
         report = render_dataset(args.dataset, args.out, spec, workers=args.workers, backend=backend, progress=not args.quiet)
     # WorkerError: a demo keeps killing its worker (finished demos stay); ValueError: e.g. a camera the model lacks
     except (DatasetError, WorkerError, ValueError) as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
+        return fail(e)
     print(
         f"rendered {report.frames} frames of {report.demos} demos ({report.rendered_demos} this run) to {args.out} "
         f"in {report.seconds:.1f} s ({report.fps:.1f} frames/s, backend {backend}, {args.workers} workers); "

@@ -21,6 +21,7 @@ import os
 import sys
 from pathlib import Path
 
+from iris_vision.cli import fail
 from iris_vision.interrupts import exits_on_signals
 
 
@@ -47,11 +48,9 @@ def main(argv: list[str] | None = None) -> int:
             out = run_experiment(cfg, out, progress=not args.quiet)
             report = make_report(out)
     except RunErrors as e:  # as evaluate.py: 3 when episodes ended in an error (those runs stay unfinished)
-        print(f"error: {e}", file=sys.stderr)
-        return 3
+        return fail(e, 3)
     except (DatasetError, EvaluationError, FileNotFoundError, FileExistsError, KeyError, ValueError) as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
+        return fail(e)
     print(report.read_text())
     print(f"wrote {report}")
     return 0

@@ -31,6 +31,7 @@ import os
 import sys
 from pathlib import Path
 
+from iris_vision.cli import below_minimum, fail
 from iris_vision.data.observations import OBS_MODES  # light: --help imports no torch
 from iris_vision.interrupts import exits_on_signals
 
@@ -56,12 +57,9 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     os.environ.setdefault("OMP_NUM_THREADS", "1")
 
-    from iris_vision.cli import below_minimum
-
     bad = below_minimum(args, max_steps=1)
     if bad:
-        print(f"error: {bad}", file=sys.stderr)
-        return 2
+        return fail(bad)
 
     import yaml
 
@@ -85,8 +83,7 @@ def main(argv: list[str] | None = None) -> int:
         train(cfg, args.dataset, args.out, obs_mode=args.obs, landmark_ckpt=args.landmark_ckpt, resume=args.resume,
               evaluate=scorer, progress=not args.quiet)
     except (DatasetError, FileNotFoundError, FileExistsError, KeyError, ValueError) as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
+        return fail(e)
     from landmark.distributed import is_ddp_worker
 
     if not is_ddp_worker():  # under DDP rank 0 wrote it, and says so once
