@@ -5,7 +5,7 @@ acts through a small batched policy interface.
     policy.select_action(obs) -> actions     obs: {key: (B, ...)} numpy (or (B, D)); actions (B, A) in [-1, 1]
 
 Observations are normalised with training-split statistics held as buffers, so a checkpoint acts
-on raw environment observations. Algorithms register by name (`@register("bc")`).
+on raw environment observations. Algorithms are found by name in the registry, iris_vision.algos.ALGOS.
 """
 
 from __future__ import annotations
@@ -22,32 +22,14 @@ import numpy as np
 import torch
 
 from iris_common.files import file_sha256
+from iris_vision.algos import algo_class
 from iris_vision.data.observations import LANDMARK_KEY, ObsSpec
 from landmark.checkpoints import CheckpointError, load_checkpoint
 
-ALGOS: dict[str, type[PolicyModule]] = {}
 EMBED_ENCODER_MAX_BYTES = 20 * 1024 * 1024
 
 
-def register(name: str):
-    def wrap(cls):
-        ALGOS[name] = cls
-        cls.algo_name = name
-        return cls
-    return wrap
-
-
-def algo_class(name: str) -> type[PolicyModule]:
-    # Every algorithm is registered by now: importing this module ran iris_vision/algos/__init__.py
-    # first, which imports each algorithm module.
-    if name not in ALGOS:
-        raise ValueError(f"unknown algorithm {name!r}; choose one of {sorted(ALGOS)}")
-    return ALGOS[name]
-
-
 class PolicyModule(L.LightningModule):
-    algo_name = "base"
-
     def __init__(self, algo: dict, spec: dict, action_dim: int, env_args: dict):
         super().__init__()
         self.save_hyperparameters()
@@ -62,6 +44,11 @@ class PolicyModule(L.LightningModule):
         self.automatic_optimization = False
         self.encoder_blob: dict | None = None  # the landmark encoder file, for image policies
         self._encoder = None
+
+    @property
+    def algo_name(self) -> str:
+        """The registry name this policy was built as (load_config records it as algo.name)."""
+        return self.cfg["name"]
 
     # --- data -------------------------------------------------------------------------------
     def fit_stats(self, dm) -> None:

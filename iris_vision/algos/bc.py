@@ -4,11 +4,10 @@ from __future__ import annotations
 
 import torch
 
-from iris_vision.algos.base import PolicyModule, register
+from iris_vision.algos.base import PolicyModule
 from iris_vision.algos.networks import mlp
 
 
-@register("bc")
 class BC(PolicyModule):
     def __init__(self, algo: dict, spec: dict, action_dim: int, env_args: dict):
         super().__init__(algo, spec, action_dim, env_args)

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import torch
 
-from iris_vision.algos.base import PolicyModule, register
+from iris_vision.algos.base import PolicyModule
 from iris_vision.algos.networks import LSTMActor
 
 
@@ -14,7 +14,6 @@ def masked_action_loss(pred: torch.Tensor, actions: torch.Tensor, mask: torch.Te
     return (((pred.float() - actions) ** 2).sum(-1) * mask).sum() / mask.sum().clamp(min=1.0)
 
 
-@register("bc_rnn")
 class BCRNN(PolicyModule):
     def __init__(self, algo: dict, spec: dict, action_dim: int, env_args: dict):
         super().__init__(algo, spec, action_dim, env_args)

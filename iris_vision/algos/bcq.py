@@ -8,7 +8,7 @@ import copy
 import torch
 from torch import nn
 
-from iris_vision.algos.base import PolicyModule, register
+from iris_vision.algos.base import PolicyModule
 from iris_vision.algos.networks import mlp
 from iris_vision.algos.value import ActionValue, window_transition
 
@@ -26,7 +26,6 @@ class Perturbation(nn.Module):
         return (action + delta).clamp(-1.0, 1.0)
 
 
-@register("bcq")
 class BCQ(PolicyModule):
     def __init__(self, algo: dict, spec: dict, action_dim: int, env_args: dict):
         super().__init__(algo, spec, action_dim, env_args)

@@ -19,13 +19,12 @@ from __future__ import annotations
 
 import torch
 
-from iris_vision.algos.base import PolicyModule, register
+from iris_vision.algos.base import PolicyModule
 from iris_vision.algos.bc_rnn import masked_action_loss
 from iris_vision.algos.networks import CVAE, LSTMActor, mlp
 from iris_vision.algos.value import ActionValue, window_transition
 
 
-@register("iris")
 class IRIS(PolicyModule):
     use_value = True
     goal_vae = True
@@ -116,12 +115,10 @@ class IRIS(PolicyModule):
         return out[:, 0]
 
 
-@register("iris_no_q")
 class IRISNoQ(IRIS):
     use_value = False
 
 
-@register("iris_no_goal_vae")
 class IRISNoGoalVAE(IRIS):
     use_value = False
     goal_vae = False

@@ -70,15 +70,14 @@ def load_experiment(path: str | os.PathLike, overrides: list[str] = ()) -> dict:
 def check_runs(cfg: dict, path: str | os.PathLike = "experiment") -> None:
     """Refuse an algorithm or observation mode nobody knows now, not when its turn comes in the
     matrix, hours of earlier runs later."""
-    from iris_vision.algos import ALGOS
+    from iris_vision.algos import check_algo
     from iris_vision.data.observations import OBS_MODES
 
     algos = cfg["algos"]
     if not isinstance(algos, list):  # `algos: iris` would run one algorithm per letter
         raise ValueError(f"{path}: 'algos': {algos!r} is not a list; fix: write algos: [{algos}]")
-    unknown = [a for a in algos if a not in ALGOS]
-    if unknown:
-        raise ValueError(f"{path}: 'algos': unknown algorithm {unknown[0]!r}; fix: choose among {', '.join(sorted(ALGOS))}")
+    for algo in algos:
+        check_algo(algo, f"{path}: 'algos'")
     if cfg["obs"] not in OBS_MODES:
         raise ValueError(f"{path}: 'obs': unknown observation mode {cfg['obs']!r}; fix: choose one of {', '.join(OBS_MODES)}")
 

@@ -31,11 +31,10 @@ import os
 import sys
 from pathlib import Path
 
+from iris_vision.algos import ALGOS  # light, as OBS_MODES: --help imports no torch
 from iris_vision.cli import below_minimum, fail
-from iris_vision.data.observations import OBS_MODES  # light: --help imports no torch
+from iris_vision.data.observations import OBS_MODES
 from iris_vision.interrupts import exits_on_signals
-
-ALGOS = ["iris", "iris_no_q", "iris_no_goal_vae", "bc", "bc_rnn", "bcq"]
 
 
 @exits_on_signals("the last step is saved in OUT/checkpoints/last.ckpt when training had begun; rerun with --resume to continue")
@@ -43,7 +42,7 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--obs", default="low_dim", choices=OBS_MODES)
     p.add_argument("--dataset", required=True)
-    p.add_argument("--algo", default="iris", choices=ALGOS)
+    p.add_argument("--algo", default="iris", choices=list(ALGOS))
     p.add_argument("--config", action="append", default=[], help="YAML merged over the defaults (repeatable)")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override one config value, e.g. --set train.batch_size=50 (repeatable)")
