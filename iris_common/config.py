@@ -34,8 +34,11 @@ def merge(base: dict, extra: dict) -> dict:
     return out
 
 
-def apply_overrides(cfg: dict, overrides: list[str]) -> dict:
-    """Return a copy of cfg with each 'a.b.c=value' set; unknown keys are an error naming the known ones."""
+def apply_overrides(cfg: dict, overrides: list[str], open_sections: tuple[str, ...] = ()) -> dict:
+    """Return a copy of cfg with each 'a.b.c=value' set; unknown keys are an error naming the known ones.
+
+    In `open_sections` (top-level sections that hold a subset of a schema's fields, checked against that
+    schema where they are read) an override may also add a key the section lacks."""
     cfg = copy.deepcopy(cfg)
     for item in overrides:
         key, sep, raw = item.partition("=")
@@ -48,7 +51,7 @@ def apply_overrides(cfg: dict, overrides: list[str]) -> dict:
                 sections = sorted(k for k, v in node.items() if isinstance(v, dict))
                 raise ValueError(f"override '{item}': no section '{'.'.join(parents[:i + 1])}'; sections: {sections}")
             node = node[part]
-        if leaf not in node:
+        if leaf not in node and not (len(parents) == 1 and parents[0] in open_sections):
             raise ValueError(f"override '{item}': unknown key '{key}'; keys here: {sorted(node)}")
         node[leaf] = yaml.safe_load(raw)
     return cfg

@@ -17,11 +17,11 @@ data:
   obs_keys: null          # low_dim: null = the task's default keys (Graph Reach: agent_pos; robosuite: eef pose, gripper, object-state, or `object` in robomimic's files)
   filter_key: train       # train / valid / best_10 / best_50, or null for every demo
   pad_end: true           # windows start at every step, padded past a demo's end (robomimic's pad_seq_length)
-rollout:                  # the built-in evaluator used when train.eval_every > 0
+rollout:                  # train.eval_every > 0 (scripts/train_iris.py): the evaluator that scores checkpoints, in this process;
+                          # overrides of configs/eval.yaml's selection settings (seeds 5000 + i), any EvalConfig field
   episodes: 20
   horizon: 400
   num_envs: 10            # episodes stepped together (policy calls batched across them)
-  seed: 5000              # episode i uses seed + i; selection seeds, disjoint from the test's 1000+ (configs/eval.yaml); experiments' train_eval default too
 algo:                     # speed settings every algorithm reads (they change what is learnt by float rounding only)
   fused_adam: true        # one fused Adam kernel per parameter group (false: torch's per-tensor loop)
   # Under bf16-mixed, networks kept in fp32 (per-layer precision): actor, goals, value (online critics

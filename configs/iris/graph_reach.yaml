@@ -5,8 +5,7 @@ train:
   ckpt_every: 2000
 data:
   pad_end: false          # as the reported Graph Reach runs were trained (windows start at 0..N-T only)
-rollout:
-  episodes: 20
+rollout:                  # over base.yaml's
   horizon: 10000          # the slowest demo takes ~9100 steps
   num_envs: 20
 algos:

@@ -8,6 +8,10 @@ from iris_common.config import apply_overrides, load_yaml, merge
 from iris_vision.algos import check_algo
 from iris_vision.config_files import find_config, shipped
 
+# rollout: holds overrides of evaluation settings (train.eval_every > 0), whose schema is EvalConfig's
+# and which the evaluator checks when it reads them: an override may set any of its fields there.
+EVAL_SECTIONS = ("rollout",)
+
 
 def algo_config(algo: str) -> dict:
     """configs/iris/<algo>.yaml; one that says `derive: <other>` is the other algorithm's config with its own
@@ -36,4 +40,9 @@ def load_config(algo: str, files: list[str | os.PathLike] = (), overrides: list[
         cfg = merge(cfg, extra)
         cfg["algo"] = merge(cfg["algo"], per_algo.get(algo, {}))
     cfg["algo"]["name"] = algo
-    return apply_overrides(cfg, overrides)
+    return override(cfg, overrides)
+
+
+def override(cfg: dict, overrides: list[str]) -> dict:
+    """A copy of a training config with `key.sub=value` overrides applied (also to a saved DIR/config.yaml, on --resume)."""
+    return apply_overrides(cfg, overrides, open_sections=EVAL_SECTIONS)

@@ -1,25 +1,36 @@
-"""Evaluation settings: configs/eval.yaml (the protocol's defaults and each task's horizon), then overrides."""
+"""Evaluation settings: EvalConfig is their one schema, configs/eval.yaml the one file of their defaults.
+
+The file holds the protocol (the test's instances, the policy's precision, each task's horizon) and,
+under `selection:`, what a training-time evaluation that scores checkpoints changes of it (its own
+instances, seeds 5000 + i). Every other place holds overrides of EvalConfig's fields, read through
+eval_config / selection_config, which refuse an unknown key naming where it stands:
+  scripts/evaluate.py --config FILE and --set key=value
+  an experiment's train_eval: (over selection:) and final_eval:    iris_vision/experiment/runner.py
+  a training config's rollout: (over selection:), train.eval_every > 0    configs/iris/base.yaml
+"""
 
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass, fields, replace
 
 from iris_common.config import apply_overrides, load_yaml
 from iris_vision.config_files import find_config, shipped
 
-HORIZONS_FILE = shipped("eval.yaml")
+EVAL_FILE = shipped("eval.yaml")
+SECTIONS = ("horizons", "selection")  # parts of configs/eval.yaml that are not settings of one evaluation
 
 
 class EvaluationError(RuntimeError):
     """The evaluation cannot run at all (bad checkpoint, missing encoder, env that cannot be built)."""
 
 
-# The protocol's defaults have one home, configs/eval.yaml (whose comments say what each means);
-# the fields below without one there are how a run is made, not what it measures.
-_PROTOCOL = load_yaml(HORIZONS_FILE)
+_FILE = load_yaml(EVAL_FILE)
+_PROTOCOL = {k: v for k, v in _FILE.items() if k not in SECTIONS}
 
 
+# The defaults are configs/eval.yaml's (whose comments say what each means); the fields without one
+# there are how a run is made, not what it measures.
 @dataclass
 class EvalConfig:
     episodes: int = _PROTOCOL["episodes"]
@@ -38,32 +49,55 @@ class EvalConfig:
     progress: bool = True
 
 
+FIELDS = tuple(f.name for f in fields(EvalConfig))
+
+
+def check_settings(section: dict | None, where: str) -> dict:
+    """`section` (None, an empty YAML section, is {}) when it is a mapping of EvalConfig fields, else a
+    one-line ValueError naming `where` (the file and section) and the key."""
+    if section is None:
+        return {}
+    if not isinstance(section, dict):
+        raise ValueError(f"{where}: {section!r} is not a mapping of evaluation settings; fix: write e.g. {{episodes: 10}}")
+    for key in section:
+        if key not in FIELDS:
+            raise ValueError(f"{where}: unknown evaluation setting {key!r}; fix: use one of {', '.join(FIELDS)}")
+    return section
+
+
+check_settings(_PROTOCOL, str(EVAL_FILE))  # the defaults themselves: a typo there would be ignored otherwise
+SELECTION = check_settings(_FILE.get("selection"), f"{EVAL_FILE}: selection")
+
+
+def eval_config(*layers: tuple[str, dict | None], **fixed) -> EvalConfig:
+    """EvalConfig's defaults, then each (where, overrides) layer in order, each checked against the schema,
+    then `fixed`, what the caller decides itself (e.g. out, progress; None = keep)."""
+    cfg = EvalConfig()
+    for where, section in layers:
+        cfg = replace(cfg, **check_settings(section, where))
+    return replace(cfg, **{k: v for k, v in fixed.items() if v is not None})
+
+
+def selection_config(*layers: tuple[str, dict | None], **fixed) -> EvalConfig:
+    """As eval_config, configs/eval.yaml's `selection:` first: a training-time evaluation that scores
+    checkpoints, on instances of its own rather than the test's."""
+    return eval_config((f"{EVAL_FILE}: selection", SELECTION), *layers, **fixed)
+
 
 def task_horizon(env_args: dict) -> int:
     """The fixed horizon for a task, from configs/eval.yaml (`horizons:` by env_name)."""
-    horizons = load_yaml(HORIZONS_FILE)["horizons"]
+    horizons = _FILE["horizons"]
     name = env_args["env_name"]
     if name not in horizons:
-        raise EvaluationError(f"{HORIZONS_FILE}: no horizon for task {name!r} (known: {sorted(horizons)}); "
+        raise EvaluationError(f"{EVAL_FILE}: no horizon for task {name!r} (known: {sorted(horizons)}); "
                               "add one there or pass --horizon")
     return int(horizons[name])
 
 
-
-def load_eval_config(path: str | os.PathLike = HORIZONS_FILE, overrides: list[str] = (), **fields) -> EvalConfig:
-    """configs/eval.yaml (or `path`), then `key=value` overrides, then explicit fields (None = keep)."""
-    data = load_yaml(find_config(path))
-    data.pop("horizons", None)
-    data = apply_overrides(data, overrides)
-    known = set(EvalConfig.__dataclass_fields__)
-    unknown = sorted(set(data) - known)
-    if unknown:
-        raise KeyError(f"{path}: unknown evaluation settings {unknown} (known: {sorted(known)})")
-    data.update({k: v for k, v in fields.items() if v is not None})
-    return EvalConfig(**data)
-
-
-def seed_range(section: dict) -> tuple[int, int]:
-    """(first seed, episodes) of an evaluation section, configs/eval.yaml filling what it leaves out."""
-    base = load_eval_config()
-    return int(section.get("seed", base.seed)), int(section.get("episodes", base.episodes))
+def load_eval_config(path: str | os.PathLike = EVAL_FILE, overrides: list[str] = (), **fixed) -> EvalConfig:
+    """scripts/evaluate.py's settings: configs/eval.yaml (or the file of overrides `path`), then `key=value`
+    overrides of any field, then `fixed` (None = keep)."""
+    data = {k: v for k, v in load_yaml(find_config(path)).items() if k not in SECTIONS}
+    # set on the file's resolved settings, so that --set may name any field, not only those the file lists
+    settings = apply_overrides(asdict(eval_config((str(path), data))), overrides)
+    return eval_config(("--set", settings), **fixed)

@@ -18,7 +18,7 @@ import numpy as np
 
 from iris_common.files import atomic_output
 from iris_vision import envs, interrupts
-from iris_vision.eval.config import EvalConfig, task_horizon
+from iris_vision.eval.config import EvalConfig, selection_config, task_horizon
 from iris_vision.eval.metrics import EpisodeResult, summarize
 from iris_vision.eval.pool import run_pool
 from iris_vision.eval.rollout import GroupResult, PolicySource, Runner, check_obs_mode, load_source
@@ -148,8 +148,8 @@ def checkpoint_evaluator(cfg: EvalConfig, env_args: dict | None = None) -> Calla
     return run
 
 
-def rollout_evaluator(cfg: dict, progress: bool = False) -> Callable[[str], dict[str, float]]:
-    """The built-in evaluate(checkpoint) -> Table I metrics: the evaluator, in this process, on cfg['rollout']."""
-    r = cfg["rollout"]
-    return checkpoint_evaluator(EvalConfig(episodes=int(r["episodes"]), seed=int(r["seed"]), horizon=int(r["horizon"]),
-                                           num_envs=int(r["num_envs"]), workers=0, progress=progress))
+def rollout_evaluator(cfg: dict, where: str = "rollout", progress: bool = False) -> Callable[[str], dict[str, float]]:
+    """The built-in evaluate(checkpoint) -> Table I metrics for a training config: configs/eval.yaml's selection
+    settings with its `rollout:` overrides (an unknown key refused, named with `where`), run in this process
+    (workers 0), where it stops at the training's deferred signals between steps."""
+    return checkpoint_evaluator(selection_config((where, cfg.get("rollout")), workers=0, progress=progress))

@@ -25,7 +25,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import yaml  # noqa: E402
 
-from iris_vision.eval.config import seed_range  # noqa: E402
+from iris_vision.eval.config import eval_config, selection_config  # noqa: E402
 from iris_vision.eval.metrics import GAMMA  # noqa: E402
 
 SUBSET_NAMES = {"best_10": "best 10 %", "best_50": "best 50 %", "train": "train split", "all": "all"}
@@ -190,7 +190,8 @@ def selection_rule(cfg: dict) -> str:
     select = cfg.get("select") or ("best" if cfg.get("eval_every") else "final")
     if select != "best":
         return "its final checkpoint"
-    first, n = seed_range(cfg.get("train_eval") or {})
+    selection = selection_config(("train_eval", cfg.get("train_eval")))
+    first, n = selection.seed, selection.episodes
     return (f"the best of its checkpoints saved every {cfg['eval_every']} steps, scored by a training-time evaluation on "
             f"{n} episodes (seeds {first}–{first + n - 1})")
 
@@ -223,7 +224,8 @@ def make_report(run_dir: str | os.PathLike) -> Path:
     subsets = _ordered(runs, "subset", [subset_dir(s) for s in cfg.get("subsets", [])])
     main = next((s for s in ("train", "all") if s in subsets), subsets[0])
     dataset = cfg.get("dataset")
-    first, episodes = seed_range(cfg.get("final_eval") or {})
+    test = eval_config(("final_eval", cfg.get("final_eval")))
+    first, episodes = test.seed, test.episodes
     # The horizon each run recorded: the protocol is one per task, so a table that mixes horizons says so.
     horizons = sorted({r.final["horizon"] for r in runs if r.final and r.final.get("horizon") is not None})
     horizon = (f"horizon {horizons[0]} steps" if len(horizons) == 1 else "horizon not recorded" if not horizons else

@@ -7,9 +7,12 @@ The protocol, checked by load_experiment so that every row of a table is measure
   - select: final (the default) tests each run's last checkpoint; select: best tests the best of the
     periodic checkpoints by the training-time evaluation (train_eval), as the paper did, and so
     needs eval_every > 0.
-  - Training-time evaluation uses its own instances, seeds TRAIN_EVAL_SEED + i unless train_eval.seed
-    says otherwise, which must not overlap the test's (final_eval, seeds 1000 + i by configs/eval.yaml):
-    a checkpoint chosen on test instances would score its own selection, not the policy.
+  - Training-time evaluation uses its own instances, seeds TRAIN_EVAL_SEED + i (configs/eval.yaml's
+    selection:) unless train_eval.seed says otherwise, which must not overlap the test's (final_eval,
+    seeds 1000 + i by configs/eval.yaml): a checkpoint chosen on test instances would score its own
+    selection, not the policy.
+  - train_eval and final_eval hold overrides of evaluation settings (EvalConfig's fields, over
+    configs/eval.yaml's selection: and over the file itself respectively); an unknown key is refused.
   - Selection and test use one horizon: explicit train_eval and final_eval horizons must agree (unset,
     both are the task's horizon in configs/eval.yaml).
 
@@ -26,14 +29,13 @@ import json
 import os
 import shutil
 import sys
-from dataclasses import replace
 from pathlib import Path
 
 import yaml
 
 from iris_common.config import apply_overrides, load_yaml, merge, save_yaml
-from iris_vision.config_files import find_config, shipped
-from iris_vision.eval.config import EvalConfig, EvaluationError, load_eval_config, seed_range
+from iris_vision.config_files import find_config
+from iris_vision.eval.config import EvalConfig, EvaluationError, check_settings, eval_config, selection_config
 from iris_vision.eval.evaluate import Evaluation, checkpoint_evaluator, evaluate, write_outputs
 from iris_vision.eval.metrics import one_line
 from iris_vision.experiment.report import subset_dir
@@ -41,27 +43,32 @@ from landmark.checkpoints import load_checkpoint
 
 REQUIRED = ("name", "dataset", "algos", "seeds", "subsets")
 # obs: low_dim, image or image_proprio (iris_vision.data.sequence.OBS_MODES), for training and evaluation alike
-# The selection seeds' default, from its one home (configs/iris/base.yaml's rollout.seed, which
-# train.eval_every's evaluations use too): far from configs/eval.yaml's test seeds (1000 + i), so no
-# test of up to 4000 episodes reaches them.
-TRAIN_EVAL_SEED = int(load_yaml(shipped("iris/base.yaml"))["rollout"]["seed"])
+# The selection seeds' default, from its one home, configs/eval.yaml's selection: (which a training
+# config's rollout: starts from too).
+TRAIN_EVAL_SEED = selection_config().seed
 SELECT_RULES = ("final", "best")
 ERRORS_DIR = "final_errors"  # RUN/<subset>/<algo>/seed_<s>/final_errors/: a final evaluation that had errors
+EVAL_SECTIONS = ("train_eval", "final_eval")  # overrides of evaluation settings, checked against EvalConfig
+# train_eval holds the seed, although selection_config supplies it, so that RUN/experiment.yaml records
+# which instances selected the checkpoints (the report states them).
 DEFAULTS = {"obs": "low_dim", "landmark_ckpt": None, "train_config": [], "train_overrides": [], "eval_every": 0,
             "select": "final", "train_eval": {"seed": TRAIN_EVAL_SEED}, "final_eval": {}}
 
 
 def load_experiment(path: str | os.PathLike, overrides: list[str] = ()) -> dict:
-    """The YAML, defaults filled in, then `key=value` overrides (e.g. seeds=[0] or final_eval.episodes=20)."""
-    cfg = merge(DEFAULTS, load_yaml(find_config(path)))
+    """The YAML, defaults filled in, then `key=value` overrides (e.g. seeds=[0] or final_eval.seed=2000)."""
+    own = load_yaml(find_config(path))
+    for section in EVAL_SECTIONS:  # the file's own keys, by its name
+        check_settings(own.get(section), f"{path}: {section}")
+    cfg = merge(DEFAULTS, own)
     missing = [k for k in REQUIRED if k not in cfg]
     if missing:
         raise KeyError(f"{path}: experiment config lacks {missing}")
-    cfg = apply_overrides(cfg, overrides)
-    # DEFAULTS hold the seed so that `train_eval.seed=...` can be overridden; this keeps it when an
-    # override replaces the whole section (`train_eval={episodes: 5}`), which would fall back to the test's 1000
-    if isinstance(cfg["train_eval"], dict):
-        cfg["train_eval"].setdefault("seed", TRAIN_EVAL_SEED)
+    cfg = apply_overrides(cfg, overrides, open_sections=EVAL_SECTIONS)
+    for section in EVAL_SECTIONS:  # what --set added or replaced (`final_eval={episodes: 5}`)
+        cfg[section] = dict(check_settings(cfg[section], f"--set {section}"))
+    # a whole-section override (`train_eval={episodes: 5}`) keeps the record of the selection seed
+    cfg["train_eval"].setdefault("seed", TRAIN_EVAL_SEED)
     check_protocol(cfg, path)
     check_runs(cfg, path)
     return cfg
@@ -92,7 +99,8 @@ def check_protocol(cfg: dict, path: str | os.PathLike = "experiment") -> None:
                          "set eval_every > 0 (e.g. train.ckpt_every), or select: final")
     if every <= 0:
         return  # train_eval never runs: nothing to leak, no horizon to match
-    (a, n), (b, m) = seed_range(cfg["train_eval"]), seed_range(cfg["final_eval"])
+    selection, test = train_eval_config(cfg), final_eval_config(cfg)
+    (a, n), (b, m) = (selection.seed, selection.episodes), (test.seed, test.episodes)
     if a < b + m and b < a + n:
         raise ValueError(f"{path}: training-time evaluation seeds {a}..{a + n - 1} (train_eval) overlap the test seeds "
                          f"{b}..{b + m - 1} (final_eval), so checkpoints would be scored on test instances; "
@@ -122,8 +130,14 @@ def checkpoint_step(path: Path) -> int | None:
     return None if step is None else int(step)
 
 
-def _eval_config(section: dict, **fields) -> EvalConfig:
-    return replace(load_eval_config(), **{**section, **fields})
+def train_eval_config(cfg: dict, **fixed) -> EvalConfig:
+    """The training-time evaluation's settings: configs/eval.yaml's selection, then train_eval."""
+    return selection_config(("train_eval", cfg["train_eval"]), **fixed)
+
+
+def final_eval_config(cfg: dict, **fixed) -> EvalConfig:
+    """The test's settings: configs/eval.yaml, then final_eval."""
+    return eval_config(("final_eval", cfg["final_eval"]), **fixed)
 
 
 def run_one(cfg: dict, subset: str | None, algo: str, seed: int, run_dir: Path, progress: bool = True) -> dict:
@@ -139,13 +153,13 @@ def run_one(cfg: dict, subset: str | None, algo: str, seed: int, run_dir: Path, 
                      "data.filter_key=" + ("null" if subset in (None, "none", "all") else subset)]
         train_cfg = load_config(algo, cfg["train_config"], overrides)
         resume = (run_dir / "checkpoints" / "last.ckpt").exists()  # train() restarts a start that saved no checkpoint
-        scorer = (checkpoint_evaluator(_eval_config(cfg["train_eval"], progress=False, obs=cfg["obs"]))
+        scorer = (checkpoint_evaluator(train_eval_config(cfg, progress=False, obs=cfg["obs"]))
                   if cfg["eval_every"] else None)
         train(train_cfg, cfg["dataset"], run_dir, obs_mode=cfg["obs"], landmark_ckpt=cfg["landmark_ckpt"], resume=resume,
               evaluate=scorer, progress=progress)
     ckpt = selected_checkpoint(cfg, run_dir)
     # obs: a run directory's checkpoint from another observation mode is an error, not a silently mixed table
-    ev = evaluate(str(ckpt), _eval_config(cfg["final_eval"], out=str(final), progress=progress, obs=cfg["obs"]))
+    ev = evaluate(str(ckpt), final_eval_config(cfg, out=str(final), progress=progress, obs=cfg["obs"]))
     _refuse_errors(ev, run_dir, ckpt)
     write_outputs(ev, final, {"checkpoint": str(ckpt), "select": cfg["select"], "checkpoint_step": checkpoint_step(ckpt),
                               "algo": algo, "seed": seed, "subset": subset_dir(subset), "horizon": ev.horizon})

@@ -62,7 +62,7 @@ def main(argv: list[str] | None = None) -> int:
 
     from iris_common.files import atomic_output, check_new_output, output_lock
     from iris_vision.data.robomimic_hdf5 import DatasetError
-    from iris_vision.eval.config import HORIZONS_FILE, EvaluationError, load_eval_config
+    from iris_vision.eval.config import EVAL_FILE, EvaluationError, load_eval_config
     from iris_vision.eval.evaluate import evaluate, write_outputs
     from iris_vision.eval.metrics import length_text, one_line
     from iris_vision.experiment.report import dataset_row
@@ -71,7 +71,7 @@ def main(argv: list[str] | None = None) -> int:
     rows, errors = [], 0
     for ckpt, out in zip(ckpts, _out_dirs(ckpts, args.out)):
         try:
-            cfg = load_eval_config(args.config or HORIZONS_FILE, args.overrides, episodes=args.episodes, horizon=args.horizon,
+            cfg = load_eval_config(args.config or EVAL_FILE, args.overrides, episodes=args.episodes, horizon=args.horizon,
                                    workers=args.workers, seed=args.seed, video=args.video, backend=args.backend, obs=args.obs,
                                    out=str(out), progress=False if args.quiet else None)
             check_new_output(out, inputs=[ckpt], directory=True)  # --out a file, the checkpoint say: refused before the rollouts

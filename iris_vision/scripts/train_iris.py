@@ -60,11 +60,11 @@ def main(argv: list[str] | None = None) -> int:
     if bad:
         return fail(bad)
 
-    import yaml
-
-    from iris_common.config import apply_overrides
-    from iris_vision.algos.config import load_config
+    from iris_common.config import load_yaml
+    from iris_vision.algos.config import load_config, override
+    from iris_vision.config_files import find_config
     from iris_vision.data.robomimic_hdf5 import DatasetError
+    from iris_vision.eval.config import check_settings
     from iris_vision.eval.evaluate import rollout_evaluator
     from iris_vision.training.run import train
 
@@ -74,13 +74,16 @@ def main(argv: list[str] | None = None) -> int:
         shorthand.append("data.filter_key=" + ("null" if args.filter_key == "none" else args.filter_key))
     try:
         if args.resume:
-            cfg = apply_overrides(yaml.safe_load((Path(args.out) / "config.yaml").read_text()), args.overrides + shorthand)
+            saved = Path(args.out) / "config.yaml"
+            cfg, where = override(load_yaml(saved), args.overrides + shorthand), f"{saved}: rollout"
         else:
-            cfg = load_config(args.algo, args.config, args.overrides + shorthand)
-        # train.eval_every > 0: the periodic checkpoints are scored by closed-loop rollouts (cfg's `rollout:`)
-        scorer = rollout_evaluator(cfg) if int(cfg["train"]["eval_every"]) > 0 else None
+            for f in args.config:  # each file's rollout: by its own name, before the merge loses where a key came from
+                check_settings(load_yaml(find_config(f)).get("rollout"), f"{f}: rollout")
+            cfg, where = load_config(args.algo, args.config, args.overrides + shorthand), "--set rollout"
+        # rollout: scores the periodic checkpoints by closed-loop episodes when train.eval_every > 0; checked either way
+        scorer = rollout_evaluator(cfg, where)
         train(cfg, args.dataset, args.out, obs_mode=args.obs, landmark_ckpt=args.landmark_ckpt, resume=args.resume,
-              evaluate=scorer, progress=not args.quiet)
+              evaluate=scorer if int(cfg["train"]["eval_every"]) > 0 else None, progress=not args.quiet)
     except (DatasetError, FileNotFoundError, FileExistsError, KeyError, ValueError) as e:
         return fail(e)
     from landmark.distributed import is_ddp_worker
