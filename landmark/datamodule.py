@@ -52,7 +52,7 @@ class LandmarkDataModule(L.LightningDataModule):
     """Frames of the training demos for fitting; frames of held-out demos for validation and pictures."""
 
     def __init__(self, dataset: str | os.PathLike, camera: str = "frontview", image_size: int = 128,
-                 train_key: str = "train", valid_key: str = "valid", batch_size: int = 32,
+                 train_key: str | None = None, valid_key: str | None = None, batch_size: int = 32,
                  other_demo_prob: float = 1.0, gap: tuple[int, int] = (3, 40), valid_frames: int = 256,
                  num_workers: int = 0, progress: bool = True):
         super().__init__()
@@ -70,7 +70,7 @@ class LandmarkDataModule(L.LightningDataModule):
         # Training batches drop the last partial one: with fewer frames than a batch there is no
         # batch at all, and the run would "finish" with the untrained encoder.
         if len(self.train.images) < h.batch_size:
-            raise DatasetError(h.dataset, f"the training split ({h.train_key}: {len(self.train.names)} demos) has "
+            raise DatasetError(h.dataset, f"the training split ({h.train_key or 'train'}: {len(self.train.names)} demos) has "
                                f"{len(self.train.images)} frames, fewer than one batch of {h.batch_size}",
                                f"add demos, or lower data.batch_size to at most {len(self.train.images)}")
 

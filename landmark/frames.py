@@ -7,6 +7,7 @@ Only what landmark training needs: `data/demo_<i>/obs/<camera>_image` (N, H, W, 
 from __future__ import annotations
 
 import os
+from collections.abc import Collection
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -46,11 +47,32 @@ def _open(path: Path) -> h5py.File:
         raise DatasetError(path, f"not a readable HDF5 file ({e})", "re-create the file") from None
 
 
-def split_demos(path: str | os.PathLike, train_key: str, valid_key: str) -> tuple[list[str], list[str]]:
-    """Demo names of the training and held-out splits, from the file's filter keys.
+ROBOMIMIC_SPLIT = ("train", "valid")  # the filter keys robomimic's split_train_val writes (and collection here)
 
-    Without them, every tenth demo (by number) is held out, so a split is reproducible: robomimic's
-    train/valid may be missing (a small collect has no valid split), any other name must be there.
+
+def split_keys(path: str | os.PathLike, masks: Collection[str], train_key: str | None = None,
+               valid_key: str | None = None) -> tuple[str, str] | None:
+    """The filter keys a split reads (None: every tenth demo held out), by split_demos' rule, from the
+    file's filter keys `masks`; a key named but absent is a DatasetError."""
+    if train_key is None and valid_key is None:
+        return ROBOMIMIC_SPLIT if set(ROBOMIMIC_SPLIT) <= set(masks) else None
+    keys = (train_key or ROBOMIMIC_SPLIT[0], valid_key or ROBOMIMIC_SPLIT[1])
+    for key in keys:
+        if key not in masks:  # a typo would otherwise train on another split than the one asked for
+            raise DatasetError(path, f"has no mask/{key} (its filter keys: {sorted(masks)})",
+                               "name filter keys the file has, or leave both null (robomimic's train/valid if the file "
+                               "has them, else every tenth demo held out)", key="mask")
+    return keys
+
+
+def split_demos(path: str | os.PathLike, train_key: str | None = None,
+                valid_key: str | None = None) -> tuple[list[str], list[str]]:
+    """Demo names of the training and held-out splits.
+
+    Both filter keys null (the default): robomimic's mask/train and mask/valid when the file has both,
+    else every tenth demo (by number, from the first) held out, so that the split is reproducible and a
+    small collection without a valid split still trains. A key that is named, "train" and "valid"
+    included, must be in the file; the other one, left null, is then its robomimic name.
     """
     path = Path(path)
     with _open(path) as f:
@@ -59,14 +81,11 @@ def split_demos(path: str | os.PathLike, train_key: str, valid_key: str) -> tupl
         names = sorted(f["data"].keys(), key=demo_sort_key)
         masks = {k: sorted((n.decode() if isinstance(n, bytes) else str(n) for n in f["mask"][k][()]), key=demo_sort_key)
                  for k in f.get("mask", {})}
-    if train_key in masks and valid_key in masks:
-        return masks[train_key], masks[valid_key]
-    missing = [k for k in (train_key, valid_key) if k not in masks and k not in ("train", "valid")]
-    if missing:  # a key named but not there: a typo would otherwise train on another split than asked
-        raise DatasetError(path, f"has no mask/{missing[0]} (its filter keys: {sorted(masks)})",
-                           "name them with --set data.train_key=KEY --set data.valid_key=KEY", key="mask")
+    keys = split_keys(path, masks, train_key, valid_key)
+    if keys is not None:
+        return masks[keys[0]], masks[keys[1]]
     if len(names) < 2:
-        raise DatasetError(path, f"has {len(names)} demo and no mask/{train_key} + mask/{valid_key}",
+        raise DatasetError(path, f"has {len(names)} demo and no mask/train + mask/valid",
                            "held-out frames need demos of their own: add demos or filter keys")
     held_out = names[::10][: max(1, len(names) // 10)]
     return [n for n in names if n not in held_out], held_out

@@ -415,7 +415,7 @@ def test_the_probe_sheet_and_info_outputs_are_checked_as_every_output_is(rendere
     out = tmp_path / "probe.md"
     line = refused(probe_landmarks.main, [*tools["probe"][1], "--out", str(out), "--valid-key", "vaild"], capsys,
                    [rendered_lift_file, encoder_ckpt], out)
-    assert line.startswith(f"error: {rendered_lift_file}: 'mask/vaild': has no filter key 'vaild' (it has: ['train', 'valid'])")
+    assert line.startswith(f"error: {rendered_lift_file}: 'mask': has no mask/vaild (its filter keys: ['train', 'valid'])")
     # The probe's default output, probe.md beside the checkpoint, is not overwritten either.
     probe_md = encoder_ckpt.with_name("probe.md")
     probe_md.write_text("an earlier probe")

@@ -128,3 +128,36 @@ def test_failed_write_leaves_nothing(tmp_path):
     with pytest.raises(KeyboardInterrupt):
         write_dataset(path, demos(), ENV_ARGS)
     assert not path.exists() and not path.with_name("out.hdf5.partial").exists()
+
+
+def _with_masks(path, n: int, masks: dict) -> str:
+    write_dataset(path, [make_demo(3) for _ in range(n)], ENV_ARGS, masks=masks)
+    return str(path)
+
+
+def test_split_filter_keys_null_are_robomimic_s_train_valid_else_every_tenth_demo(tmp_path):
+    from landmark.frames import split_demos
+
+    names = [f"demo_{i}" for i in range(25)]
+    both = _with_masks(tmp_path / "both.hdf5", 25, {"train": names[5:], "valid": names[:5], "best_10": names[:3]})
+    assert split_demos(both) == (names[5:], names[:5])  # null keys: robomimic's split, as the file has it
+    assert split_demos(both, "best_10", "valid") == (names[:3], names[:5])
+    assert split_demos(both, train_key="best_10") == (names[:3], names[:5])  # the other, null, is its robomimic name
+    tenth = (sorted(set(names) - {"demo_0", "demo_10"}, key=lambda n: int(n[5:])), ["demo_0", "demo_10"])
+    # no valid split (a small collection): every tenth demo is held out, as with no filter keys at all
+    assert split_demos(_with_masks(tmp_path / "train_only.hdf5", 25, {"train": names}), None, None) == tenth
+    assert split_demos(_with_masks(tmp_path / "none.hdf5", 25, {})) == tenth
+
+
+def test_split_filter_keys_named_must_exist(tmp_path):
+    from landmark.frames import split_demos
+
+    names = [f"demo_{i}" for i in range(12)]
+    train_only = _with_masks(tmp_path / "train_only.hdf5", 12, {"train": names})
+    # "valid" named explicitly is required like any key: before, it fell back to every tenth demo in silence
+    with pytest.raises(DatasetError, match=r"'mask': has no mask/valid \(its filter keys: \['train'\]\); fix: name filter keys"):
+        split_demos(train_only, "train", "valid")
+    with pytest.raises(DatasetError, match=r"has no mask/trian \(its filter keys: \['train'\]\)"):
+        split_demos(train_only, "trian")
+    with pytest.raises(DatasetError, match=r"has 1 demo and no mask/train \+ mask/valid"):
+        split_demos(_with_masks(tmp_path / "one.hdf5", 1, {}))

@@ -3,8 +3,8 @@
 data:
   camera: null            # null: the one camera the dataset has frames of (render_images.py --camera)
   image_size: 128
-  train_key: train        # filter keys of the dataset; held-out demos give validation and pictures
-  valid_key: valid
+  train_key: null         # filter keys of the dataset; held-out demos give validation and pictures. null: robomimic's
+  valid_key: null         # train/valid if the file has them, else every tenth demo held out; a key named must exist
   batch_size: 32          # Dundar et al.'s batch
   other_demo_prob: 1.0    # appearance from another demo's frame (else the same demo, gap steps away)
   gap: [3, 40]

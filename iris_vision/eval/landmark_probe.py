@@ -51,7 +51,7 @@ class ProbeResult:
     seconds: dict[str, float] = field(default_factory=dict)
 
 
-def probe(encoder: LandmarkEncoder, path: str | os.PathLike, train_key: str = "train", valid_key: str = "valid",
+def probe(encoder: LandmarkEncoder, path: str | os.PathLike, train_key: str | None = None, valid_key: str | None = None,
           progress: bool = True) -> ProbeResult:
     train_demos, valid_demos = split_demos(path, train_key, valid_key)
     train = load_frames(path, train_demos, encoder.camera, encoder.image_size, progress)

@@ -5,8 +5,9 @@
 
 Ridge regression from the codes to robot0_eef_pos, the object position (cube_pos / Can_pos) and the
 gripper opening, fitted on the training demos (mask/train) and scored on held-out demos
-(mask/valid): R² and mean error in cm, beside PCA-32 of pixels and the untrained architecture on
-the same split; plus landmark jitter between consecutive frames relative to their motion.
+(mask/valid; every tenth demo when the file lacks them): R² and mean error in cm, beside PCA-32 of
+pixels and the untrained architecture on the same split; plus landmark jitter between consecutive
+frames relative to their motion.
 Writes the table to --out (default: probe.md beside the checkpoint), which must not exist yet.
 """
 
@@ -26,17 +27,18 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--ckpt", required=True)
     p.add_argument("--dataset", required=True)
     p.add_argument("--train-key", default=None,
-                   help="filter key the probe is fitted on (default train; a file without mask/train and mask/valid "
-                        "holds every tenth demo out)")
-    p.add_argument("--valid-key", default=None, help="filter key the probe is scored on (default valid)")
+                   help="filter key the probe is fitted on (default: mask/train if the file has mask/train and "
+                        "mask/valid, else every tenth demo is held out); a key named must exist")
+    p.add_argument("--valid-key", default=None, help="filter key the probe is scored on (default: mask/valid, as above)")
     p.add_argument("--out", default=None)
     p.add_argument("--quiet", action="store_true")
     args = p.parse_args(argv)
 
     from iris_common.files import atomic_output, check_new_output, output_lock
-    from iris_vision.data.robomimic_hdf5 import DatasetError, open_dataset, read_masks
+    from iris_vision.data.robomimic_hdf5 import open_dataset, read_masks
     from iris_vision.eval.landmark_probe import format_probe, probe
     from landmark import LandmarkEncoder
+    from landmark.frames import split_keys
 
     out = Path(args.out or Path(args.ckpt).with_name("probe.md"))
     try:
@@ -46,16 +48,12 @@ def main(argv: list[str] | None = None) -> int:
         with output_lock(out):
             with open_dataset(args.dataset) as f:  # the file's checks (NaN in the probe's targets, say), and its masks
                 masks = read_masks(f)
-            # A filter key asked for by name and absent: refused, not silently replaced by every tenth demo.
-            for flag, key in (("--train-key", args.train_key), ("--valid-key", args.valid_key)):
-                if key is not None and key not in masks:
-                    raise DatasetError(args.dataset, f"has no filter key '{key}' (it has: {sorted(masks)})",
-                                       f"pass {flag} with one of them, or leave it out", key=f"mask/{key}")
-            train_key, valid_key = args.train_key or "train", args.valid_key or "valid"
-            split = (f"train: mask/{train_key}, scored: mask/{valid_key}" if {train_key, valid_key} <= set(masks)
+            # split_demos' rule, here before the encoder loads: a filter key named and absent is refused
+            keys = split_keys(args.dataset, masks, args.train_key, args.valid_key)
+            split = (f"train: mask/{keys[0]}, scored: mask/{keys[1]}" if keys
                      else "every tenth demo held out: the file has no mask/train and mask/valid")
             encoder = LandmarkEncoder.load(args.ckpt)
-            result = probe(encoder, args.dataset, train_key, valid_key, progress=not args.quiet)
+            result = probe(encoder, args.dataset, args.train_key, args.valid_key, progress=not args.quiet)
             table = f"Probe of {args.ckpt} on {args.dataset} ({split})\n\n" + format_probe(result)
             with atomic_output(out) as tmp:
                 tmp.write_text(table + "\n")
