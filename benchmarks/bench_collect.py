@@ -3,7 +3,7 @@
 
     python benchmarks/bench_collect.py [--task lift] [--demos 8] [--workers 2]
 
-Each side is a whole scripts/collect_demos.py process (start-up included), same seed, same demos;
+Each side is a whole collection process (iris-collect, start-up included), same seed, same demos;
 no camera is involved (collection never renders).
 """
 
@@ -15,16 +15,13 @@ import subprocess
 import sys
 import tempfile
 import time
-from pathlib import Path
 
 import h5py
-
-ROOT = Path(__file__).resolve().parents[1]
 
 
 def run(task: str, demos: int, workers: int, out: str) -> tuple[float, int]:
     start = time.time()
-    subprocess.run([sys.executable, str(ROOT / "scripts/collect_demos.py"), "--task", task, "--num-demos", str(demos),
+    subprocess.run([sys.executable, "-m", "iris_vision.scripts.collect_demos", "--task", task, "--num-demos", str(demos),
                     "--workers", str(workers), "--quiet", "--out", out], check=True,
                    stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     with h5py.File(out, "r") as f:

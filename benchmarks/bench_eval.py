@@ -87,10 +87,8 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     os.environ.setdefault("LP_NUM_THREADS", "0")
-    sys.path.insert(0, str(ROOT / "benchmarks"))
 
     import torch
-    from bench_eval import Recording, build_policy  # importable by the spawned workers under this name
 
     from iris_vision.envs import make_env
     from iris_vision.eval.config import EvalConfig

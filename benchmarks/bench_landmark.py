@@ -15,11 +15,9 @@ from __future__ import annotations
 import argparse
 import contextlib
 import time
-from pathlib import Path
 
 import torch
 
-ROOT = Path(__file__).resolve().parents[1]
 # baseline: what a plain implementation does: fp32, NCHW, eager, the spline evaluated at every pixel.
 VARIANTS = {
     "baseline": dict(channels_last=False, compile=False, bf16=False, tps_lattice=None),
@@ -60,15 +58,16 @@ def images_per_second(cfg: dict, dm, variant: dict, steps: int, warmup: int) -> 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--dataset", required=True)
-    p.add_argument("--config", default=str(ROOT / "configs/landmark/lift.yaml"))
+    p.add_argument("--config", default="configs/landmark/lift.yaml", help="read where it stands, else among the shipped configs")
     p.add_argument("--steps", type=int, default=20)
     p.add_argument("--warmup", type=int, default=3)
     p.add_argument("--variants", default=",".join(VARIANTS))
     args = p.parse_args()
 
     from iris_common.config import load_yaml
+    from iris_vision.config_files import find_config
 
-    cfg = load_yaml(args.config)
+    cfg = load_yaml(find_config(args.config))
     shipped = cfg["trainer"]
     print(f"torch {torch.__version__}, {torch.get_num_threads()} threads, batch {cfg['data']['batch_size']}, "
           f"{args.steps} timed steps; shipped: channels_last={shipped['channels_last']} compile={shipped['compile']} "

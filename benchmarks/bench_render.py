@@ -23,11 +23,12 @@ import subprocess
 import sys
 import tempfile
 import time
-from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
+# The programs as an install runs them (iris-collect, iris-render), whatever the working directory.
+COLLECT = [sys.executable, "-m", "iris_vision.scripts.collect_demos"]
+RENDER = [sys.executable, "-m", "iris_vision.scripts.render_images"]
 
 
 def baseline_loop(dataset: str, frames_out: str, camera: str, size: int, mode: str) -> None:
@@ -89,17 +90,17 @@ def main() -> None:
     quiet = dict(check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     with tempfile.TemporaryDirectory() as tmp:
         src, out, ref = f"{tmp}/states.hdf5", f"{tmp}/frames.hdf5", f"{tmp}/baseline.npy"
-        subprocess.run([py, str(ROOT / "scripts/collect_demos.py"), "--task", args.task, "--num-demos", str(args.demos),
+        subprocess.run([*COLLECT, "--task", args.task, "--num-demos", str(args.demos),
                         "--steps", str(args.steps), "--out", src], **quiet)
         n = args.demos * args.steps
         # Simplified meshes are made once per machine and cached: warm the cache on a tiny file first.
-        subprocess.run([py, str(ROOT / "scripts/collect_demos.py"), "--task", args.task, "--num-demos", "1", "--steps", "2",
+        subprocess.run([*COLLECT, "--task", args.task, "--num-demos", "1", "--steps", "2",
                         "--out", f"{tmp}/tiny.hdf5"], **quiet)
-        subprocess.run([py, str(ROOT / "scripts/render_images.py"), "--dataset", f"{tmp}/tiny.hdf5", "--out", f"{tmp}/warm.hdf5",
+        subprocess.run([*RENDER, "--dataset", f"{tmp}/tiny.hdf5", "--out", f"{tmp}/warm.hdf5",
                         "--quiet", "--workers", "1", "--camera", args.camera, "--size", str(args.size)], **quiet)
         t_base = timed([py, __file__, "--baseline-loop", src, ref, "--camera", args.camera, "--size", str(args.size),
                         "--baseline", args.baseline])
-        t_ours = timed([py, str(ROOT / "scripts/render_images.py"), "--dataset", src, "--out", out, "--quiet",
+        t_ours = timed([*RENDER, "--dataset", src, "--out", out, "--quiet",
                         "--workers", str(args.workers), "--camera", args.camera, "--size", str(args.size)])
         import h5py
 

@@ -36,7 +36,6 @@ import tempfile
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
 ROBOMIMIC_KEYS = ["robot0_eef_pos", "robot0_eef_quat", "robot0_gripper_qpos", "object"]
 
 
@@ -166,7 +165,7 @@ def robomimic_rates(dataset: Path, steps: int, repeats: int, threads: int | None
 
 def lift_file(work: Path) -> Path:
     path = work / "lift_2demos.hdf5"
-    subprocess.run([sys.executable, str(ROOT / "scripts" / "collect_demos.py"), "--task", "lift", "--num-demos", "2",
+    subprocess.run([sys.executable, "-m", "iris_vision.scripts.collect_demos", "--task", "lift", "--num-demos", "2",
                     "--workers", "1", "--seed", "0", "--quiet", "--out", str(path)], check=True)
     return path
 
