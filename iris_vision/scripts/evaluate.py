@@ -27,6 +27,7 @@ import sys
 from dataclasses import asdict
 from pathlib import Path
 
+from iris_vision.cli import below_minimum, fail
 from iris_vision.data.observations import OBS_MODES
 from iris_vision.interrupts import exits_on_signals
 
@@ -53,18 +54,15 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     os.environ.setdefault("OMP_NUM_THREADS", "1")
 
-    from iris_vision.cli import below_minimum
-
     bad = below_minimum(args, episodes=1, horizon=1, workers=0, video=0)
     if bad:
-        print(f"error: {bad}", file=sys.stderr)
-        return 2
+        return fail(bad)
 
     import yaml
 
     from iris_common.files import atomic_output, check_new_output, output_lock
     from iris_vision.data.robomimic_hdf5 import DatasetError
-    from iris_vision.eval.config import HORIZONS_FILE, EvaluationError, load_eval_config
+    from iris_vision.eval.config import EVAL_FILE, EvaluationError, load_eval_config
     from iris_vision.eval.evaluate import evaluate, write_outputs
     from iris_vision.eval.metrics import length_text, one_line
     from iris_vision.experiment.report import dataset_row
@@ -73,7 +71,7 @@ def main(argv: list[str] | None = None) -> int:
     rows, errors = [], 0
     for ckpt, out in zip(ckpts, _out_dirs(ckpts, args.out)):
         try:
-            cfg = load_eval_config(args.config or HORIZONS_FILE, args.overrides, episodes=args.episodes, horizon=args.horizon,
+            cfg = load_eval_config(args.config or EVAL_FILE, args.overrides, episodes=args.episodes, horizon=args.horizon,
                                    workers=args.workers, seed=args.seed, video=args.video, backend=args.backend, obs=args.obs,
                                    out=str(out), progress=False if args.quiet else None)
             check_new_output(out, inputs=[ckpt], directory=True)  # --out a file, the checkpoint say: refused before the rollouts
@@ -84,8 +82,7 @@ def main(argv: list[str] | None = None) -> int:
                 # In the try: a disk that refuses metrics.json or the videos is one line too.
                 path = write_outputs(ev, out, {"checkpoint": str(ckpt), "seed": cfg.seed, "horizon": ev.horizon})
         except (EvaluationError, DatasetError, FileNotFoundError, KeyError, ValueError) as e:
-            print(f"error: {e}", file=sys.stderr)
-            return 2
+            return fail(e)
         print(f"{ckpt}: {one_line(ev.metrics)} -> {path}", flush=True)
         m = ev.metrics
         rows.append(f"| {ckpt} | {m['success_rate']:.1f} | {length_text(m)} | {m['task_return']:.1f} | {m['errors']} |")

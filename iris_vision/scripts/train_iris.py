@@ -31,10 +31,10 @@ import os
 import sys
 from pathlib import Path
 
-from iris_vision.data.observations import OBS_MODES  # light: --help imports no torch
+from iris_vision.algos import ALGOS  # light, as OBS_MODES: --help imports no torch
+from iris_vision.cli import below_minimum, fail
+from iris_vision.data.observations import OBS_MODES
 from iris_vision.interrupts import exits_on_signals
-
-ALGOS = ["iris", "iris_no_q", "iris_no_goal_vae", "bc", "bc_rnn", "bcq"]
 
 
 @exits_on_signals("the last step is saved in OUT/checkpoints/last.ckpt when training had begun; rerun with --resume to continue")
@@ -42,7 +42,7 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--obs", default="low_dim", choices=OBS_MODES)
     p.add_argument("--dataset", required=True)
-    p.add_argument("--algo", default="iris", choices=ALGOS)
+    p.add_argument("--algo", default="iris", choices=list(ALGOS))
     p.add_argument("--config", action="append", default=[], help="YAML merged over the defaults (repeatable)")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override one config value, e.g. --set train.batch_size=50 (repeatable)")
@@ -56,18 +56,15 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     os.environ.setdefault("OMP_NUM_THREADS", "1")
 
-    from iris_vision.cli import below_minimum
-
     bad = below_minimum(args, max_steps=1)
     if bad:
-        print(f"error: {bad}", file=sys.stderr)
-        return 2
+        return fail(bad)
 
-    import yaml
-
-    from iris_common.config import apply_overrides
-    from iris_vision.algos.config import load_config
+    from iris_common.config import load_yaml
+    from iris_vision.algos.config import load_config, override
+    from iris_vision.config_files import find_config
     from iris_vision.data.robomimic_hdf5 import DatasetError
+    from iris_vision.eval.config import check_settings
     from iris_vision.eval.evaluate import rollout_evaluator
     from iris_vision.training.run import train
 
@@ -77,16 +74,18 @@ def main(argv: list[str] | None = None) -> int:
         shorthand.append("data.filter_key=" + ("null" if args.filter_key == "none" else args.filter_key))
     try:
         if args.resume:
-            cfg = apply_overrides(yaml.safe_load((Path(args.out) / "config.yaml").read_text()), args.overrides + shorthand)
+            saved = Path(args.out) / "config.yaml"
+            cfg, where = override(load_yaml(saved), args.overrides + shorthand), f"{saved}: rollout"
         else:
-            cfg = load_config(args.algo, args.config, args.overrides + shorthand)
-        # train.eval_every > 0: the periodic checkpoints are scored by closed-loop rollouts (cfg's `rollout:`)
-        scorer = rollout_evaluator(cfg) if int(cfg["train"]["eval_every"]) > 0 else None
+            for f in args.config:  # each file's rollout: by its own name, before the merge loses where a key came from
+                check_settings(load_yaml(find_config(f)).get("rollout"), f"{f}: rollout")
+            cfg, where = load_config(args.algo, args.config, args.overrides + shorthand), "--set rollout"
+        # rollout: scores the periodic checkpoints by closed-loop episodes when train.eval_every > 0; checked either way
+        scorer = rollout_evaluator(cfg, where)
         train(cfg, args.dataset, args.out, obs_mode=args.obs, landmark_ckpt=args.landmark_ckpt, resume=args.resume,
-              evaluate=scorer, progress=not args.quiet)
+              evaluate=scorer if int(cfg["train"]["eval_every"]) > 0 else None, progress=not args.quiet)
     except (DatasetError, FileNotFoundError, FileExistsError, KeyError, ValueError) as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
+        return fail(e)
     from landmark.distributed import is_ddp_worker
 
     if not is_ddp_worker():  # under DDP rank 0 wrote it, and says so once
