@@ -195,11 +195,14 @@ def test_graph_reach_frames_render_through_render_images(graph_file, tmp_path):
 
 def test_collection_survives_a_killed_worker(graph_file, tmp_path):
     """SIGKILL to a collect worker mid-run: its attempt is run again by a new worker (same seed), so the
-    file is the one a single worker writes, and the run ends instead of waiting on the lost attempt."""
+    file is the one a single worker writes, and the run ends instead of waiting on the lost attempt.
+    80 demos, so that plenty are left when the kill lands (20 took ~1.7 s: the kill could find the
+    worker idle at the end, with no attempt to lose); attempt k has seed + k, so its first 20 are
+    graph_file's."""
     from conftest import wait_for, workers
 
     out, parts = tmp_path / "killed.hdf5", tmp_path / "killed.hdf5.parts"
-    proc = subprocess.Popen([sys.executable, COLLECT, "--task", "graph_reach", "--num-demos", "20", "--seed", "0",
+    proc = subprocess.Popen([sys.executable, COLLECT, "--task", "graph_reach", "--num-demos", "80", "--seed", "0",
                              "--workers", "2", "--quiet", "--out", str(out)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
@@ -210,4 +213,6 @@ def test_collection_survives_a_killed_worker(graph_file, tmp_path):
         proc.kill()
     assert proc.returncode == 0, err
     assert "its worker died (exit code -9)" in err
-    assert all(np.array_equal(a, b) for a, b in zip(actions_of(graph_file), actions_of(out), strict=True))
+    killed = actions_of(out)
+    assert len(killed) == 80
+    assert all(np.array_equal(a, b) for a, b in zip(actions_of(graph_file), killed[:20], strict=True))
