@@ -130,7 +130,7 @@ def test_image_rollout_renders_encodes_and_records(image_iris, rendered_lift_fil
 
     from iris_vision.algos import load_policy
     from iris_vision.envs.robosuite_env import RobosuiteEnv
-    from iris_vision.eval.rollout import current_goal
+    from iris_vision.eval.observer import current_goal
     from iris_vision.render.renderer import RenderSpec
     from landmark.encoder import LandmarkEncoder
 
@@ -151,7 +151,7 @@ def test_image_rollout_renders_encodes_and_records(image_iris, rendered_lift_fil
     policy, encoder = load_policy(ckpt), LandmarkEncoder.load(lm)
     import h5py
 
-    from iris_vision.eval.rollout import Observer
+    from iris_vision.eval.observer import Observer
 
     with h5py.File(rendered_lift_file, "r") as f:
         made = RenderSpec(**json.loads(f["data"].attrs["render_spec"]))
@@ -175,7 +175,7 @@ def test_image_proprio_rollout_adds_the_robot_state_to_live_landmarks(image_iris
     from iris_vision.envs.robosuite_env import RobosuiteEnv
     from iris_vision.envs.robosuite_tasks import PROPRIO_KEYS
     from iris_vision.eval.config import EvaluationError
-    from iris_vision.eval.rollout import Observer
+    from iris_vision.eval.observer import Observer
     from iris_vision.training.run import train
 
     from iris_helpers import tiny_config

@@ -13,7 +13,8 @@ import torch
 from iris_vision.algos import load_policy
 from iris_vision.eval.config import EvalConfig
 from iris_vision.eval.evaluate import evaluate
-from iris_vision.eval.rollout import PHASES, Observer, Runner
+from iris_vision.eval.observer import Observer
+from iris_vision.eval.rollout import PHASES, Runner
 
 from conftest import ROOT
 

@@ -20,8 +20,9 @@ from iris_common.files import atomic_output
 from iris_vision import envs, interrupts
 from iris_vision.eval.config import EvalConfig, selection_config, task_horizon
 from iris_vision.eval.metrics import EpisodeResult, summarize
+from iris_vision.eval.observer import PolicySource, check_obs_mode, load_source
 from iris_vision.eval.pool import run_pool
-from iris_vision.eval.rollout import PHASES, GroupResult, PolicySource, Runner, check_obs_mode, load_source
+from iris_vision.eval.rollout import PHASES, GroupResult, Runner
 from iris_vision.eval.video import contact_sheet
 from iris_vision.gl_backend import select_backend
 from landmark.progress import progress_bar
