@@ -115,26 +115,31 @@ def test_bf16_encoding_keeps_the_landmarks_within_a_fraction_of_a_pixel(policy):
         assert np.array_equal(bf16[key], fp32[key])
 
 
-def test_an_env_computing_only_the_policy_s_observations_gives_the_same_ones():
+@pytest.mark.parametrize("task", ["lift", "can"])
+def test_an_env_computing_only_the_policy_s_observations_gives_the_same_ones(task):
+    """Over resets (PickPlace turns its object's sensors back on at each) and steps; Can's object
+    state holds the object-to-eef quaternion that another sensor writes into robosuite's cache."""
     from iris_vision.envs.robosuite_env import RobosuiteEnv, needed_observables
     from iris_vision.envs.robosuite_tasks import LOW_DIM_KEYS, PROPRIO_KEYS, make_env_args
 
-    args = make_env_args("lift")
+    args = make_env_args(task)
     full = RobosuiteEnv(args)
-    # a sensor's reads of other observables' cached values are followed
-    assert needed_observables(full.env._observables, full.env._obs_cache, ["gripper_to_cube_pos"]) == \
-        {"gripper_to_cube_pos", "cube_pos", "robot0_eef_pos"}
+    if task == "lift":  # a sensor's reads of other observables' cached values are followed
+        assert needed_observables(full.env._observables, full.env._obs_cache, ["gripper_to_cube_pos"]) == \
+            {"gripper_to_cube_pos", "cube_pos", "robot0_eef_pos"}
     for keys in (PROPRIO_KEYS, LOW_DIM_KEYS):
         lean = RobosuiteEnv(args, keys=keys)
         runs = []
         for env in (full, lean):
-            obs = [env.reset(seed=3)]
-            obs += [env.step(np.array([0.5, -0.3, 0.2, 0, 0, 0, (-1) ** t]))[0] for t in range(6)]
+            obs = []
+            for seed in (3, 4):
+                obs.append(env.reset(seed=seed))
+                obs += [env.step(np.array([0.5, -0.3, 0.2, 0, 0, 0, (-1) ** t]))[0] for t in range(6)]
             runs.append((obs, env.get_state()))
         (obs_full, state_full), (obs_lean, state_lean) = runs
         assert np.array_equal(state_full, state_lean)  # the physics does not depend on what is observed
         for a, b in zip(obs_full, obs_lean):
-            assert set(keys) <= b.keys() and len(b) < len(a)
+            assert set(keys) <= b.keys() and (task == "can" or len(b) < len(a))
             for k in keys:
                 assert np.array_equal(a[k], b[k]), k
         lean.close()

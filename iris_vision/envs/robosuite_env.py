@@ -113,7 +113,8 @@ class RobosuiteEnv:
     def __init__(self, env_args: dict, render: RenderSpec | None = None, model_seed: int = 0,
                  keys: Collection[str] | None = None):
         """`keys`: the observations the caller reads from reset() and step() (None: all), so that
-        robosuite computes only the observables they need; the others are absent from them."""
+        robosuite computes only the observables they need; only `keys` are then promised in them
+        (others may be absent, or stale where a task's reset turns its own sensors back on)."""
         import robosuite
 
         if env_args.get("type", ROBOSUITE_ENV_TYPE) != ROBOSUITE_ENV_TYPE:
@@ -130,17 +131,33 @@ class RobosuiteEnv:
         self._loaded_xml: str | None = None
         self._past_rerenders = 0
         self._past_read_back_s = 0.0
+        self._off: list[str] = []  # observables turned off for `keys`, again after each reset
         self.env.reset()
         if keys is not None:
             self._compute_only(keys)
 
     def _compute_only(self, keys: Collection[str]) -> None:
         # robosuite updates every enabled observable at each physics substep (25 per Lift step) and
-        # computes each one once per step, whether or not anyone reads it.
+        # computes each one once per step, whether or not anyone reads it. A sensor may also write
+        # cache entries under other names (robosuite's object-to-eef quaternion is written by the
+        # position's sensor), which needed_observables cannot see: so the lean observation is checked
+        # against the full one on this state, and everything stays on if any of `keys` differs.
         observables = self.env._observables
         keep = needed_observables(observables, self.env._obs_cache, keys)
-        for name in observables.keys() - keep if keep is not None else ():
-            self.env.modify_observable(name, "enabled", False)
+        if keep is None:
+            return
+        full = self.env._get_observations(force_update=True)
+        off = [name for name, o in observables.items() if name not in keep and o.is_enabled()]
+        self._set_enabled(off, False)
+        lean = self.env._get_observations(force_update=True)
+        if all(k not in full or (k in lean and np.array_equal(full[k], lean[k])) for k in keys):
+            self._off = off
+        else:
+            self._set_enabled(off, True)
+
+    def _set_enabled(self, names: list[str], enabled: bool) -> None:
+        for name in names:
+            self.env.modify_observable(name, "enabled", enabled)
 
     # --- episode control -------------------------------------------------------------------
     def reset(self, seed: int | None = None) -> dict[str, np.ndarray]:
@@ -148,7 +165,9 @@ class RobosuiteEnv:
         in place, since robosuite's placement samplers hold a reference to it)."""
         if seed is not None:
             self.env.rng.bit_generator.state = np.random.default_rng(seed).bit_generator.state
-        return self.env.reset()
+        obs = self.env.reset()
+        self._set_enabled(self._off, False)  # a task's reset may enable its sensors again (PickPlace does)
+        return obs
 
     def step(self, action: np.ndarray) -> tuple[dict[str, np.ndarray], float, bool, dict]:
         obs, reward, _, info = self.env.step(action)
