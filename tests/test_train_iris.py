@@ -207,3 +207,16 @@ def test_progress_off_a_terminal_is_a_few_lines(lines, tmp_path, capsys):
     train(tiny_config("bc", max_steps=10, log_every=1), lines, tmp_path / "run", progress=True)
     err = capsys.readouterr().err
     assert "train step 10/10" in err and "\r" not in err
+
+
+def test_num_threads_null_is_torch_s_default_shared_out_under_cpu_ddp():
+    import torch
+
+    from iris_vision.training.run import intra_op_threads
+
+    cores = torch.get_num_threads()
+    one = {"num_threads": None, "devices": 1, "strategy": "auto", "accelerator": "cpu"}
+    assert intra_op_threads(one) == cores
+    assert intra_op_threads({**one, "num_threads": 3}) == 3
+    assert intra_op_threads({**one, "devices": 2, "strategy": "ddp"}) == max(1, cores // 2)
+    assert intra_op_threads({**one, "devices": 2, "strategy": "ddp", "accelerator": "gpu"}) == cores

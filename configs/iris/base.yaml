@@ -5,8 +5,9 @@ train:
   batch_size: 100
   max_steps: 200000
   precision: bf16-mixed   # bf16 autocast for the MLP/LSTM matmuls (AMX); "32-true" for fp32 (benchmarks/bench_train.py)
-  num_threads: null       # torch intra-op threads; null: torch's default, every physical core (2 threads ran
-                          # IRIS 1.32x as fast as 1 on the 2-core machine: benchmarks/bench_train.py --levers)
+  num_threads: null       # torch intra-op threads; null: torch's default (every physical core), shared out
+                          # among CPU DDP processes. 2 threads trained IRIS 1.32x as fast as 1 on the 2-core
+                          # machine (benchmarks/bench_train.py --levers); a thread count changes float rounding
   accelerator: cpu        # Lightning's: cpu, gpu, auto
   devices: 1              # processes (CPUs) or GPUs per machine; > 1 with strategy ddp
   strategy: auto          # ddp: Lightning DDP (gloo on CPU), gradients averaged, batch_size per process

@@ -17,7 +17,6 @@ evaluates it again, and the exit status is 3 (130/143 when interrupted by SIGINT
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 from pathlib import Path
 
@@ -33,7 +32,6 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     args = p.parse_args(argv)
-    os.environ.setdefault("OMP_NUM_THREADS", "1")
 
     from iris_common.files import check_new_output, output_lock
     from iris_vision.data.robomimic_hdf5 import DatasetError

@@ -27,7 +27,6 @@ recorded in the checkpoint, and the evaluator renders frames live for both image
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 from pathlib import Path
 
@@ -54,7 +53,6 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--resume", action="store_true")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     args = p.parse_args(argv)
-    os.environ.setdefault("OMP_NUM_THREADS", "1")
 
     bad = below_minimum(args, max_steps=1)
     if bad:

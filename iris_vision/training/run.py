@@ -85,6 +85,16 @@ def check_resume_checkpoint(ckpt: dict, last: Path, spec: ObsSpec, dataset: str 
                               f"dataset's landmarks come from the encoder with sha256 {spec.landmark_sha256[:12]}...", fix)
 
 
+def intra_op_threads(t: dict) -> int:
+    """torch threads for training: train.num_threads, or with null torch's own default (every physical
+    core, or OMP_NUM_THREADS), shared out among the processes of a CPU DDP run (oversubscribed cores
+    run ~3x slower)."""
+    if t["num_threads"] is not None:
+        return int(t["num_threads"])
+    cpu_processes = int(t["devices"]) if t["strategy"] == "ddp" and t["accelerator"] == "cpu" else 1
+    return max(1, torch.get_num_threads() // cpu_processes)
+
+
 def train(cfg: dict, dataset: str | os.PathLike, out: str | os.PathLike, obs_mode: str = "low_dim",
           landmark_ckpt: str | os.PathLike | None = None, resume: bool = False, evaluate: Evaluate | None = None,
           progress: bool = True, extra_callbacks: list[L.Callback] = ()) -> PolicyModule:
@@ -127,8 +137,7 @@ def _train(cfg: dict, dataset: str | os.PathLike, out: Path, obs_mode: str, land
     # Read (weights-only) before the data load, so that a bad last.ckpt fails at once; compared below.
     resumed = load_checkpoint(last, "resume checkpoint", RESUME_FIX) if resume else None
     t = cfg["train"]
-    if t["num_threads"] is not None:
-        torch.set_num_threads(int(t["num_threads"]))
+    torch.set_num_threads(intra_op_threads(t))
     L.seed_everything(int(t["seed"]), workers=True, verbose=False)
 
     encoder = None
