@@ -19,7 +19,7 @@ and `object`. This side runs with its defaults (train.precision, train.num_threa
 Trainer; robomimic runs its own scripts/train.py in a subprocess (CPU, no rollouts, no validation,
 no saving) and reports each epoch's time. Each side trains `repeats` blocks of `steps` steps after a
 first block of `warmup` steps (robomimic: its first epoch); steps/s is the median block. Without
---dataset, two scripted Lift demos are collected (scripts/collect_demos.py). Needs robomimic
+--dataset, two scripted Lift demos are collected (iris_vision.scripts.collect_demos). Needs robomimic
 (pip install -e ".[robomimic]"); without it this side alone is measured and the output says so.
 """
 

@@ -1,4 +1,4 @@
-"""One group of evaluation episodes, stepped in lockstep: the policy, its observations, the episode loop.
+"""One group of evaluation episodes, stepped in lockstep: the episode loop, its per-phase clock, the runner.
 
 Episode i of an evaluation uses seed `seed + i`, so every model faces the same task instances.
 Episodes run in fixed groups of `num_envs` environments stepped in lockstep (per step, one encoder
