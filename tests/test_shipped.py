@@ -1,5 +1,6 @@
 """What results/ ships: the landmark encoders load weights-only and read live frames of their camera; the
-Lift policy acts in the simulator from live-rendered frames and lifts the cube."""
+Lift policy acts in the simulator from live-rendered frames and lifts the cube; the Can state policy
+puts the can in its bin."""
 
 import numpy as np
 import pytest
@@ -15,6 +16,7 @@ from landmark import LandmarkEncoder
 from conftest import ROOT
 
 POLICY = ROOT / "results" / "policies" / "lift_image_proprio_iris.ckpt"
+CAN_STATE_POLICY = ROOT / "results" / "policies" / "can_lowdim_iris.ckpt"
 SHIPPED = {"lift": ROOT / "results" / "landmarks" / "lift.ckpt", "can": ROOT / "results" / "landmarks" / "can.ckpt"}
 
 
@@ -39,4 +41,11 @@ def test_shipped_lift_policy_lifts_the_cube_from_live_frames():
     # Test instance 1000 (docs/results.md, Table I): 84 steps in this setting; 150 leaves room, 500 is the protocol's
     cfg = EvalConfig(episodes=1, seed=1000, horizon=150, workers=0, num_envs=1, obs="image_proprio", progress=False)
     ev = evaluate(str(POLICY), cfg)
+    assert ev.episodes[0].error is None and ev.episodes[0].success
+
+
+def test_shipped_can_state_policy_puts_the_can_in_its_bin():
+    # Test instance 1000 (docs/results.md, Table I: Can): 192 steps in this setting, 199 in the table's groups of 25
+    cfg = EvalConfig(episodes=1, seed=1000, horizon=400, workers=0, num_envs=1, obs="low_dim", progress=False)
+    ev = evaluate(str(CAN_STATE_POLICY), cfg)
     assert ev.episodes[0].error is None and ev.episodes[0].success
