@@ -26,6 +26,7 @@ first block of `warmup` steps (robomimic: its first epoch); steps/s is the media
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import os
 import re
@@ -66,6 +67,15 @@ def block_rates(stamps: list[float], warmup: int, steps: int) -> list[float]:
     return rates
 
 
+@functools.cache
+def torch_default_threads() -> int:
+    """torch's own thread count, taken before any row sets one: what train.num_threads: null trains
+    with (an earlier row's count must not carry over into a later null row)."""
+    import torch
+
+    return torch.get_num_threads()
+
+
 def train_rates(algo: str, dataset: Path, obs_mode: str, steps: int, warmup: int, repeats: int, overrides: list[str] = (),
                 threads: int | None = None, profile: bool = False, patch=None) -> tuple[list[float], dict]:
     """This project's training through the real Trainer and data module: steps/s per block.
@@ -80,8 +90,7 @@ def train_rates(algo: str, dataset: Path, obs_mode: str, steps: int, warmup: int
 
     cfg = load_config(algo, [], list(overrides))
     t = cfg["train"]
-    if threads or t["num_threads"] is not None:
-        torch.set_num_threads(threads or int(t["num_threads"]))
+    torch.set_num_threads(threads or t["num_threads"] or torch_default_threads())
     L.seed_everything(0, verbose=False)
     dm = SequenceDataModule(DataConfig(path=str(dataset), obs_mode=obs_mode, obs_keys=cfg["data"]["obs_keys"],
                                        filter_key=cfg["data"]["filter_key"], seq_length=seq_length(cfg["algo"]),
@@ -266,6 +275,7 @@ def main(argv: list[str] | None = None) -> int:
         os.environ["OMP_NUM_THREADS"] = str(args.threads)
     import torch
 
+    torch_default_threads()  # before any row sets its own
     print(f"torch {torch.__version__}, {os.cpu_count()} CPUs, {args.repeats} blocks of {args.steps} steps after {args.warmup}")
     with tempfile.TemporaryDirectory() as d:
         work = Path(d)

@@ -44,7 +44,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--video", type=int, help="record the first K episodes")
     p.add_argument("--out", help="output directory (default: beside each checkpoint, <ckpt stem>_eval)")
     p.add_argument("--dataset", help="robomimic-layout file whose demonstrations (all of them) to add to the table")
-    p.add_argument("--config", default=None, help="evaluation YAML (default configs/eval.yaml)")
+    p.add_argument("--config", default=None, help="a YAML of overrides of configs/eval.yaml's settings (the defaults)")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override a setting, e.g. --set num_envs=5 (repeatable)")
     p.add_argument("--backend", choices=["auto", "egl", "osmesa"])
