@@ -49,3 +49,13 @@ def test_shipped_can_state_policy_puts_the_can_in_its_bin():
     cfg = EvalConfig(episodes=1, seed=1000, horizon=400, workers=0, num_envs=1, obs="low_dim", progress=False)
     ev = evaluate(str(CAN_STATE_POLICY), cfg)
     assert ev.episodes[0].error is None and ev.episodes[0].success
+
+
+def test_videos_of_a_whole_group_of_rendering_envs_are_written(tmp_path):
+    # ffmpeg forked from a process holding 10 rendering contexts failed with ENOMEM (overcommit), and the
+    # group's episodes all came back as errors: `evaluate.py --episodes 10 --video 2` lost every episode
+    cfg = EvalConfig(episodes=10, seed=1000, horizon=5, workers=0, num_envs=10, obs="image_proprio", progress=False,
+                     video=10, out=str(tmp_path))
+    ev = evaluate(str(POLICY), cfg)
+    assert all(e.error is None for e in ev.episodes)
+    assert len(list((tmp_path / "videos").glob("episode_*.mp4"))) == 10

@@ -57,6 +57,11 @@ def write_mp4(path: str | os.PathLike, frames: np.ndarray, fps: int = FPS) -> No
     """H.264 MP4 via imageio-ffmpeg, written under a temporary name and renamed when complete."""
     import imageio.v2 as imageio
 
+    # imageio-ffmpeg starts ffmpeg with preexec_fn=os.setpgrp, which forces a real fork(): from a
+    # process holding ten rendering contexts the kernel's overcommit check refuses it (ENOMEM, every
+    # episode of the group lost). Without it Python uses vfork; a Ctrl-C then reaches ffmpeg too,
+    # which only ends a .partial file that atomic_output discards.
+    os.environ.setdefault("IMAGEIO_FFMPEG_NO_PREVENT_SIGINT", "1")
     path = Path(path)
     # ffmpeg picks the container from the suffix
     with (atomic_output(path, partial=path.with_name(path.stem + ".partial.mp4")) as tmp,
