@@ -8,6 +8,12 @@
 Appearance comes only from the source frame and geometry only from the target's landmarks, so
 everything that moves between the two (arm, gripper, cube) must pass through the coordinates.
 Part maps are fed at every decoder scale so a landmark can place a few-pixel object precisely.
+
+With `transport` (Kulkarni et al. 2019, "Transporter"), the decoder's features are the source's
+with the windows around the source's and the target's landmarks erased, and the target's own
+features pasted into the target's windows. What differs between the frames can then be drawn
+only where a landmark sits, so landmarks are pulled onto what moves (on Can's wide frame the plain
+model parks them on the static robot base, docs/results.md).
 """
 
 from __future__ import annotations
@@ -27,6 +33,8 @@ class ModelConfig:
     image_size: int = 128
     width: int = 64  # channels of the 32x32 trunk
     gaussian_std: float = 0.05  # of the part maps, normalised units (2 = image width)
+    transport: bool = False  # Transporter-style feature transport (module docstring)
+    transport_std: float = 0.1  # of the transport windows, normalised units
 
 
 def conv(cin: int, cout: int, stride: int = 1) -> nn.Sequential:
@@ -86,5 +94,20 @@ class LandmarkAutoencoder(nn.Module):
 
     def forward(self, shape_frames: torch.Tensor, source_frames: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """-> (landmarks of shape_frames (B, K, 2), reconstruction (B, 3, H, W))."""
-        landmarks = self.pose(shape_frames)
-        return landmarks, self.decoder(self.appearance(source_frames), landmarks)
+        if not self.cfg.transport:
+            landmarks = self.pose(shape_frames)
+            return landmarks, self.decoder(self.appearance(source_frames), landmarks)
+        b = len(shape_frames)
+        both = torch.cat([shape_frames, source_frames])  # one pass each: batch norm sees both frames
+        landmarks, source_landmarks = self.pose(both).split(b)
+        target_features, source_features = self.appearance(both).split(b)
+        return landmarks, self.decoder(self.transported(target_features, source_features, landmarks, source_landmarks),
+                                       landmarks)
+
+    def transported(self, target_features: torch.Tensor, source_features: torch.Tensor, landmarks: torch.Tensor,
+                    source_landmarks: torch.Tensor) -> torch.Tensor:
+        """Source features with both frames' landmark windows erased, target features in the target's windows."""
+        size, std = target_features.shape[-1], self.cfg.transport_std
+        target_window = gaussian_maps(landmarks, size, std).amax(1, keepdim=True).to(target_features.dtype)
+        source_window = gaussian_maps(source_landmarks, size, std).amax(1, keepdim=True).to(target_features.dtype)
+        return (1 - source_window) * (1 - target_window) * source_features + target_window * target_features

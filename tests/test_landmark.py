@@ -79,12 +79,13 @@ def test_config_overrides_and_unknown_keys():
         apply_overrides(cfg, ["data.bach_size=8"])
 
 
-def test_training_steps_lower_the_loss_on_real_frames(rendered_lift_file):
+@pytest.mark.parametrize("transport", [False, True])
+def test_training_steps_lower_the_loss_on_real_frames(rendered_lift_file, transport):
     from landmark.datamodule import LandmarkDataModule
     from landmark.train import build
 
     torch.manual_seed(0)
-    cfg = apply_overrides(load_yaml(ROOT / "configs/landmark/lift.yaml"), TINY)
+    cfg = apply_overrides(load_yaml(ROOT / "configs/landmark/lift.yaml"), [*TINY, f"model.transport={transport}"])
     module, dm = build(cfg, rendered_lift_file, progress=False)
     assert isinstance(dm, LandmarkDataModule)
     dm.setup()
@@ -210,6 +211,32 @@ def test_probe_scores_landmarks_beside_both_baselines(trained, rendered_lift_fil
     assert table in capsys.readouterr().out + "\n"
     for word in ("landmarks R²", "untrained R²", "pca32 R²", "| eef |", "| object |", "| gripper |", "jitter"):
         assert word in table
+
+
+def test_transport_pastes_target_features_at_target_landmarks_and_erases_source_ones():
+    from landmark.model import LandmarkAutoencoder, ModelConfig
+
+    model = LandmarkAutoencoder(ModelConfig(num_landmarks=1, width=4, transport=True, transport_std=0.1))
+    target, source = torch.full((1, 4, 32, 32), 2.0), torch.full((1, 4, 32, 32), 1.0)
+    at = pixel_centres(32)
+    out = model.transported(target, source, at[[8, 8]].reshape(1, 1, 2), at[[24, 24]].reshape(1, 1, 2))
+    assert out[0, :, 8, 8].allclose(torch.tensor(2.0), atol=0.01)  # the target's own features
+    assert out[0, :, 24, 24].abs().max() < 0.01  # the source's landmark window is erased
+    assert out[0, :, 0, 31].allclose(torch.tensor(1.0), atol=0.01)  # far from both: the source's features
+
+
+def test_a_transport_checkpoint_encodes_with_the_plain_pose_encoder(rendered_lift_file, tmp_path):
+    from iris_vision.scripts import pretrain_landmarks
+
+    assert pretrain_landmarks.main(["--dataset", str(rendered_lift_file), "--out", str(tmp_path), "--max-steps", "2",
+                                    "--quiet", *TINY_FLAGS, "--set", "model.transport=true"]) == 0
+    enc = LandmarkEncoder.load(tmp_path / "landmarks.ckpt")
+    assert enc.cfg.transport
+    with h5py.File(rendered_lift_file) as f:
+        demo = sorted(f["data"])[0]
+        frames = f[f"data/{demo}/obs"][[k for k in f[f"data/{demo}/obs"] if k.endswith("_image")][0]][:4]
+    codes = enc(frames)
+    assert codes.shape == (4, 32) and codes.abs().max() <= 1
 
 
 def test_stillness_penalty_is_zero_for_moving_landmarks_and_positive_for_parked_ones():
