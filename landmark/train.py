@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 from collections.abc import Sequence
+from dataclasses import asdict
 from pathlib import Path
 
 import lightning as L
@@ -16,7 +17,8 @@ from landmark.callbacks import LandmarkPictures
 from landmark.checkpoints import AtomicWeightsOnlyCheckpointIO, CheckpointError
 from landmark.datamodule import LandmarkDataModule
 from landmark.distributed import is_ddp_worker
-from landmark.frames import only_camera
+from landmark.frames import only_camera, split_demos
+from landmark.model import ModelConfig
 from landmark.module import LandmarkModule
 from landmark.progress import lightning_progress
 
@@ -36,6 +38,9 @@ def build(cfg: dict, dataset: str | os.PathLike, progress: bool = True) -> tuple
 
 # What a resumed run may change: how long it trains and where, not what it learns from or how.
 RESUMABLE_CHANGES = {"trainer": ("max_steps", "accelerator", "compile", "channels_last", "strategy")}
+# The filter keys, compared by the demos they select: null and robomimic's train/valid name one split
+# on a file that has both (split_demos).
+SPLIT_KEYS = ("train_key", "valid_key")
 # Trainer settings a config may leave out (configs written before DDP): one process.
 TRAINER_DEFAULTS = {"devices": 1, "strategy": "auto", "num_nodes": 1}
 
@@ -45,6 +50,12 @@ def with_trainer_defaults(cfg: dict) -> dict:
     `--set trainer.strategy=ddp --set trainer.devices=N` applies to any config (DDP: gradients
     averaged over the N processes, data.batch_size per process, the frames split between them)."""
     return {**cfg, "trainer": {**TRAINER_DEFAULTS, **cfg.get("trainer", {})}}
+
+
+def with_model_defaults(cfg: dict) -> dict:
+    """cfg with ModelConfig's defaults filled into its model section where absent: a run whose config
+    predates a model key (model.transport) was built with that key's default."""
+    return {**cfg, "model": {**asdict(ModelConfig()), **cfg.get("model", {})}}
 
 
 def run_record(cfg: dict, dataset: str | os.PathLike) -> dict:
@@ -63,15 +74,23 @@ def _flat(record: dict, prefix: str = "") -> dict:
 
 def check_resume_matches(saved: dict, now: dict, last: Path, config: Path) -> None:
     """A rerun resumes OUT/checkpoints/last.ckpt: refuse it when the dataset or the config differ from
-    the run's saved ones (other than RESUMABLE_CHANGES), since the result would be neither run."""
+    the run's saved ones (other than RESUMABLE_CHANGES), since the result would be neither run. The
+    filter keys count by the split they resolve to, a model key either side lacks as ModelConfig's default."""
     if Path(saved.get("dataset", "")).resolve() != Path(now["dataset"]):
         raise CheckpointError(last, f"resuming would continue a run on another dataset ({saved.get('dataset')}, "
                               f"now {now['dataset']})", f"pass --dataset {saved.get('dataset')} to resume it, or a new --out")
     if saved.get("dataset_bytes") is not None and saved["dataset_bytes"] != now["dataset_bytes"]:
         raise CheckpointError(last, f"the dataset {now['dataset']} has changed since this run began ({saved['dataset_bytes']} "
                               f"bytes then, {now['dataset_bytes']} now)", "pass a new --out to train on the file as it is now")
-    free = {f"{section}.{k}" for section, keys in RESUMABLE_CHANGES.items() for k in keys} | {"dataset", "dataset_bytes"}
-    before, after = _flat(saved), _flat(now)
+    keys_then, keys_now = ([r.get("data", {}).get(k) for k in SPLIT_KEYS] for r in (saved, now))
+    # resolved only when a key changed: the same keys select the same demos without reading the file
+    if keys_then != keys_now and split_demos(now["dataset"], *keys_then) != split_demos(now["dataset"], *keys_now):
+        renamed = [f"data.{k}: {a!r} -> {b!r}" for k, a, b in zip(SPLIT_KEYS, keys_then, keys_now) if a != b]
+        raise CheckpointError(last, f"resuming with another split of the demos than the run's ({', '.join(renamed)})",
+                              f"rerun with --config {config} to resume it, or pass a new --out")
+    free = ({f"{section}.{k}" for section, keys in RESUMABLE_CHANGES.items() for k in keys} | {"dataset", "dataset_bytes"}
+            | {f"data.{k}" for k in SPLIT_KEYS})
+    before, after = _flat(with_model_defaults(saved)), _flat(with_model_defaults(now))
     changed = [f"{k}: {before.get(k)!r} -> {after.get(k)!r}" for k in sorted(set(before) | set(after))
                if k not in free and before.get(k) != after.get(k)]
     if changed:
