@@ -99,6 +99,29 @@ def test_selection_seeds_still_may_not_overlap_the_test(tmp_path):
         load_experiment(path, ["train_eval.seed=1040"])  # train_eval.episodes: configs/eval.yaml's 100
 
 
+def test_selection_and_test_horizons_are_compared_as_the_evaluations_run(tmp_path, monkeypatch):
+    from iris_vision.eval import config
+
+    from iris_helpers import write_lines
+
+    lines = write_lines(tmp_path / "lines.hdf5")  # Graph Reach: the task's horizon is 10000
+    path = tmp_path / "exp.yaml"
+    path.write_text(yaml.safe_dump({**EXPERIMENT, "dataset": str(lines), "eval_every": 5, "select": "best"}))
+    assert load_experiment(path, ["train_eval.horizon=10000"])  # final_eval unset: the task's, the same
+    with pytest.raises(ValueError, match=rf"^{re.escape(str(path))}: train_eval.horizon 400 differs from final_eval.horizon "
+                                         r"10000 \(unset: the task's, \S+eval.yaml: horizons\); .* set train_eval.horizon and"):
+        load_experiment(path, ["train_eval.horizon=400"])
+    # a horizon in configs/eval.yaml's selection: is the one train_eval runs with
+    monkeypatch.setattr(config, "SELECTION", {**config.SELECTION, "horizon": 300})
+    with pytest.raises(ValueError, match=r"train_eval.horizon 300 \(\S+eval.yaml: selection\) differs from final_eval.horizon "
+                                         r"10000 \(unset: the task's"):
+        load_experiment(path)
+    assert load_experiment(path, ["final_eval.horizon=300"])
+    # train_eval never runs: no horizon to match, nor a dataset to read for it
+    path.write_text(yaml.safe_dump({**EXPERIMENT, "train_eval": {"horizon": 400}}))
+    assert load_experiment(path)["train_eval"]["horizon"] == 400
+
+
 # --- algorithms ------------------------------------------------------------------------------------
 def test_one_registry_names_every_algorithm_and_its_config():
     algo_files = {p.stem for p in (ROOT / "configs" / "iris").glob("*.yaml")} - {"base", "graph_reach"}

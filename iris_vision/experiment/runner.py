@@ -13,8 +13,8 @@ The protocol, checked by load_experiment so that every row of a table is measure
     selection, not the policy.
   - train_eval and final_eval hold overrides of evaluation settings (EvalConfig's fields, over
     configs/eval.yaml's selection: and over the file itself respectively); an unknown key is refused.
-  - Selection and test use one horizon: explicit train_eval and final_eval horizons must agree (unset,
-    both are the task's horizon in configs/eval.yaml).
+  - Selection and test use one horizon: the horizons the two evaluations resolve to (train_eval over
+    configs/eval.yaml's selection:, final_eval; unset, the task's horizon there) must agree.
 
     RUN/experiment.yaml                            the experiment config, as run
     RUN/<subset>/<algo>/seed_<s>/                  a training run (scripts/train_iris.py's layout)
@@ -35,7 +35,16 @@ import yaml
 
 from iris_common.config import apply_overrides, load_yaml, merge, save_yaml
 from iris_vision.config_files import find_config
-from iris_vision.eval.config import EvalConfig, EvaluationError, check_settings, eval_config, selection_config
+from iris_vision.data.robomimic_hdf5 import open_dataset, read_env_args
+from iris_vision.eval.config import (
+    EVAL_FILE,
+    EvalConfig,
+    EvaluationError,
+    check_settings,
+    eval_config,
+    selection_config,
+    task_horizon,
+)
 from iris_vision.eval.evaluate import Evaluation, checkpoint_evaluator, evaluate, write_outputs
 from iris_vision.eval.metrics import one_line
 from iris_vision.experiment.report import subset_dir
@@ -105,10 +114,31 @@ def check_protocol(cfg: dict, path: str | os.PathLike = "experiment") -> None:
         raise ValueError(f"{path}: training-time evaluation seeds {a}..{a + n - 1} (train_eval) overlap the test seeds "
                          f"{b}..{b + m - 1} (final_eval), so checkpoints would be scored on test instances; "
                          f"set train_eval.seed to {b + m} or more (default {TRAIN_EVAL_SEED}), or move final_eval.seed")
-    h1, h2 = cfg["train_eval"].get("horizon"), cfg["final_eval"].get("horizon")
-    if h1 is not None and h2 is not None and int(h1) != int(h2):
-        raise ValueError(f"{path}: train_eval.horizon {h1} differs from final_eval.horizon {h2}; a checkpoint must be "
-                         "selected under the horizon it is tested with: set both alike, or neither (the task's horizon)")
+    check_horizons(cfg, selection, test, path)
+
+
+def check_horizons(cfg: dict, selection: EvalConfig, test: EvalConfig, path: str | os.PathLike = "experiment") -> None:
+    """Refuse a checkpoint selected under another horizon than it is tested with, by the settings the two
+    evaluations run with: a horizon from configs/eval.yaml's selection: or the task's (unset) counts too."""
+    if not (selection.horizon or test.horizon):
+        return  # both the task's
+    task = None
+    if not (selection.horizon and test.horizon):  # one is the task's, which only the dataset names
+        with open_dataset(cfg["dataset"]) as f:
+            task = task_horizon(read_env_args(f))
+    h1, h2 = (int(s.horizon or task) for s in (selection, test))
+    if h1 != h2:
+        o1, o2 = (_horizon_origin(cfg[k], s) for k, s in zip(EVAL_SECTIONS, (selection, test)))
+        raise ValueError(f"{path}: train_eval.horizon {h1}{o1} differs from final_eval.horizon {h2}{o2}; a checkpoint "
+                         "must be selected under the horizon it is tested with: set train_eval.horizon and "
+                         "final_eval.horizon alike")
+
+
+def _horizon_origin(section: dict, settings: EvalConfig) -> str:
+    """Where a horizon its own section does not set came from, for check_horizons' message."""
+    if not settings.horizon:
+        return f" (unset: the task's, {EVAL_FILE}: horizons)"
+    return "" if section.get("horizon") else f" ({EVAL_FILE}: selection)"
 
 
 def selected_checkpoint(cfg: dict, run_dir: Path) -> Path:
