@@ -135,7 +135,8 @@ def pretrain(cfg: dict, dataset: str | os.PathLike, out: str | os.PathLike, prog
         raise DatasetError(dataset, f"training stopped after {trainer.global_step} of {t['max_steps']} steps",
                            "give the training split more frames than data.batch_size")
     final = out / "landmarks.ckpt"
-    # whole or absent, as every checkpoint (AtomicWeightsOnlyCheckpointIO); every rank calls it, rank 0 writes
-    trainer.save_checkpoint(final)
+    # whole or absent, as every checkpoint (AtomicWeightsOnlyCheckpointIO); every rank calls it, rank 0 writes.
+    # Weights only: an encoder to ship and load, not a resume point (that is last.ckpt), a third of the size.
+    trainer.save_checkpoint(final, weights_only=True)
     return final
 
