@@ -5,13 +5,15 @@
                                         └──────────► Decoder ◄── Gaussian part maps at 32 and 64 px
                                                         └──► reconstruction of the target frame (128 px by pixel shuffle)
 
-Appearance comes only from the source frame and geometry only from the target's landmarks, so
-everything that moves between the two (arm, gripper, cube) must pass through the coordinates.
+Appearance comes only from the source frame (without `transport`, below) and geometry only from
+the target's landmarks, so everything that moves between the two (arm, gripper, cube) must pass
+through the coordinates.
 Part maps are fed at every decoder scale so a landmark can place a few-pixel object precisely.
 
 With `transport` (Kulkarni et al. 2019, "Transporter"), the decoder's features are the source's
 with the windows around the source's and the target's landmarks erased, and the target's own
-features pasted into the target's windows. What differs between the frames can then be drawn
+features (of the colour-jittered copy the pose encoder sees, from the same pass) pasted into the
+target's windows. What differs between the frames can then be drawn
 only where a landmark sits, so landmarks are pulled onto what moves (on Can's wide frame the plain
 model parks them on the static robot base, docs/results.md).
 """
@@ -34,7 +36,7 @@ class ModelConfig:
     width: int = 64  # channels of the 32x32 trunk
     gaussian_std: float = 0.05  # of the part maps, normalised units (2 = image width)
     transport: bool = False  # Transporter-style feature transport (module docstring)
-    transport_std: float = 0.1  # of the transport windows, normalised units
+    transport_std: float = 0.1  # of the transport windows, normalised units (Can ships 0.05: measured better)
 
 
 def conv(cin: int, cout: int, stride: int = 1) -> nn.Sequential:
@@ -98,7 +100,9 @@ class LandmarkAutoencoder(nn.Module):
             landmarks = self.pose(shape_frames)
             return landmarks, self.decoder(self.appearance(source_frames), landmarks)
         b = len(shape_frames)
-        both = torch.cat([shape_frames, source_frames])  # one pass each: batch norm sees both frames
+        # One pass per network over both frames: half the calls. Batch norm's statistics then mix the two
+        # frames, a path for target information outside the windows that is negligible at batch 32.
+        both = torch.cat([shape_frames, source_frames])
         landmarks, source_landmarks = self.pose(both).split(b)
         target_features, source_features = self.appearance(both).split(b)
         return landmarks, self.decoder(self.transported(target_features, source_features, landmarks, source_landmarks),

@@ -54,7 +54,8 @@ def with_trainer_defaults(cfg: dict) -> dict:
 
 def with_model_defaults(cfg: dict) -> dict:
     """cfg with ModelConfig's defaults filled into its model section where absent: a run whose config
-    predates a model key (model.transport) was built with that key's default."""
+    predates a model key (model.transport) was built with that key's default. Hence a model key's
+    default, once shipped, never changes: a new behaviour gets a new key."""
     return {**cfg, "model": {**asdict(ModelConfig()), **cfg.get("model", {})}}
 
 

@@ -65,9 +65,9 @@ def test_landmark_pretraining_runs_with_ddp_on_two_cpu_processes(rendered_lift_f
     result = run_script("pretrain_landmarks.py", "--dataset", str(rendered_lift_file), "--out", str(out), "--max-steps", "8",
                         "--quiet", "--set", *tiny)
     assert "GLOBAL_RANK: 1, MEMBER: 2/2" in result.stdout + result.stderr  # Lightning's line as rank 1 joins
-    ckpt = torch.load(out / "landmarks.ckpt", map_location="cpu", weights_only=True)
-    assert ckpt["global_step"] == 8
-    assert {int(s["step"]) for s in ckpt["optimizer_states"][0]["state"].values()} == {8}
+    assert torch.load(out / "landmarks.ckpt", map_location="cpu", weights_only=True)["global_step"] == 8
+    last = torch.load(out / "checkpoints" / "last.ckpt", map_location="cpu", weights_only=True)  # the resume point
+    assert {int(s["step"]) for s in last["optimizer_states"][0]["state"].values()} == {8}
     only_rank_zero_wrote(out, {"step_000004.ckpt", "step_000008.ckpt", "last.ckpt"})
     loss = logged(out / "logs" / "version_0" / "metrics.csv", "train/loss")
     assert loss and (out / "landmarks.png").exists()

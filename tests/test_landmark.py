@@ -225,6 +225,24 @@ def test_transport_pastes_target_features_at_target_landmarks_and_erases_source_
     assert out[0, :, 0, 31].allclose(torch.tensor(1.0), atol=0.01)  # far from both: the source's features
 
 
+def test_transport_forward_gives_each_frame_its_own_landmarks_and_features():
+    from landmark.model import LandmarkAutoencoder, ModelConfig
+
+    class FillLevel(torch.nn.Module):  # one landmark at (v, v) for a frame filled with v
+        def forward(self, x: torch.Tensor) -> torch.Tensor:
+            return x.mean((1, 2, 3))[:, None, None].expand(-1, 1, 2)
+
+    model = LandmarkAutoencoder(ModelConfig(num_landmarks=1, width=4, transport=True)).eval()
+    model.pose = FillLevel()
+    seen = {}
+    model.transported = lambda t, s, lt, ls: seen.update(t=t, s=s, lt=lt, ls=ls) or s
+    target, source = torch.full((2, 3, 128, 128), 0.2), torch.full((2, 3, 128, 128), 0.7)
+    landmarks, _ = model(target, source)
+    assert landmarks.allclose(torch.tensor(0.2)) and seen["lt"].allclose(torch.tensor(0.2))
+    assert seen["ls"].allclose(torch.tensor(0.7))
+    assert seen["t"].allclose(model.appearance(target)) and seen["s"].allclose(model.appearance(source))
+
+
 def test_a_transport_checkpoint_encodes_with_the_plain_pose_encoder(rendered_lift_file, tmp_path):
     from iris_vision.scripts import pretrain_landmarks
 

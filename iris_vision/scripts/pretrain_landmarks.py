@@ -4,11 +4,11 @@
     python scripts/pretrain_landmarks.py --dataset F.hdf5 [--config configs/landmark/lift.yaml]
         [--max-steps N] [--out DIR] [--set section.key=value] ...
 
-Writes DIR/landmarks.ckpt (final), DIR/checkpoints/ (every trainer.checkpoint_every_steps, and
-last.ckpt), DIR/config.yaml (the config as run), DIR/logs/version_<i>/metrics.csv (one version per
-(re)start), DIR/tensorboard/, and
-pictures: DIR/pictures/step_<N>.png at each validation and DIR/landmarks.png at the end. Rerun the
-same command after an interruption to resume from DIR/checkpoints/last.ckpt. SIGINT/SIGTERM stop at
+Writes DIR/landmarks.ckpt (the final encoder, weights only: not a resume point), DIR/checkpoints/
+(every trainer.checkpoint_every_steps, and last.ckpt), DIR/config.yaml (the config as run),
+DIR/logs/version_<i>/metrics.csv (one version per (re)start), DIR/tensorboard/, and pictures:
+DIR/pictures/step_<N>.png at each validation and DIR/landmarks.png at the end. Rerun the same
+command after an interruption to resume from DIR/checkpoints/last.ckpt. SIGINT/SIGTERM stop at
 the next step boundary, save last.ckpt there and exit 130/143; finished checkpoints stay.
 
 Several processes or GPUs (Lightning DDP; gloo on CPU): --set trainer.strategy=ddp --set
