@@ -209,8 +209,24 @@ def test_probe_scores_landmarks_beside_both_baselines(trained, rendered_lift_fil
                                  "--out", str(out), "--quiet"]) == 0
     table = out.read_text()
     assert table in capsys.readouterr().out + "\n"
-    for word in ("landmarks R²", "untrained R²", "pca32 R²", "| eef |", "| object |", "| gripper |", "jitter"):
+    for word in ("landmarks R²", "untrained R²", "pca32 R²", "| eef |", "| object |", "| object_at_rest |", "| gripper |",
+                 "jitter"):
         assert word in table
+
+
+def test_object_at_rest_is_each_demos_prefix_before_the_object_moves(rendered_lift_file):
+    from iris_vision.eval.landmark_probe import REST_TOLERANCE, probe_targets
+
+    with h5py.File(rendered_lift_file) as f:
+        demos = sorted(f["data"])
+        lengths = [len(f[f"data/{d}/actions"]) for d in demos]
+    y = probe_targets(rendered_lift_file, demos)
+    for start, n in zip(np.cumsum([0, *lengths[:-1]]), lengths):
+        rest, pos = y["at_rest"][start:start + n], y["object"][start:start + n]
+        k = int(rest.sum())
+        assert k >= 1 and rest[:k].all() and not rest[k:].any()  # a prefix, never empty
+        assert (np.linalg.norm(pos[:k] - pos[0], axis=1) < REST_TOLERANCE).all()
+        assert k == n or np.linalg.norm(pos[k] - pos[0]) >= REST_TOLERANCE  # it ends where the object has moved
 
 
 def test_transport_pastes_target_features_at_target_landmarks_and_erases_source_ones():

@@ -3,6 +3,11 @@
 Targets per frame: end-effector position, object position (m), gripper opening (m). A ridge
 probe is fitted on training demos and scored on held-out demos, for the trained encoder and two
 baselines on the same split: PCA-32 of pixels and the same architecture untrained.
+
+`object_at_rest` is the object's position over the frames before it first moves, probed on those
+frames alone: what a policy must read to reach for the object. Over all frames the carried
+object's position is the gripper's, which the arm's landmarks give, and that hides how well the
+resting object is placed (on Can: 3.9 cm over all frames, 5.1 cm on its resting frames).
 """
 
 from __future__ import annotations
@@ -21,11 +26,13 @@ from landmark.frames import load_frames, split_demos
 from landmark.probe import PixelPCA, fit_probe, jitter_ratio, mean_error, r2, ridge_predict
 
 OBJECT_KEYS = ("cube_pos", "Can_pos")
+REST_TOLERANCE = 0.005  # m: an object this close to where its demo started has not been moved yet
 
 
 def probe_targets(path: str | os.PathLike, demos: list[str]) -> dict[str, np.ndarray]:
-    """{'eef': (N, 3), 'object': (N, 3), 'gripper': (N, 1)} concatenated over demos, in metres."""
-    out: dict[str, list[np.ndarray]] = {"eef": [], "object": [], "gripper": []}
+    """{'eef': (N, 3), 'object': (N, 3), 'gripper': (N, 1)} concatenated over demos, in metres, and
+    'at_rest': (N,) bool, the frames before the object first moves REST_TOLERANCE from its start."""
+    out: dict[str, list[np.ndarray]] = {"eef": [], "object": [], "gripper": [], "at_rest": []}
     with h5py.File(path, "r") as f:
         for name in demos:
             obs = f["data"][name]["obs"]
@@ -34,10 +41,12 @@ def probe_targets(path: str | os.PathLike, demos: list[str]) -> dict[str, np.nda
                 raise ValueError(f"{path}: {name}: obs needs robot0_eef_pos, robot0_gripper_qpos and one of {OBJECT_KEYS} "
                                  "for the probe; collect with scripts/collect_demos.py, which stores them")
             out["eef"].append(read(obs["robot0_eef_pos"]))
-            out["object"].append(read(obs[obj]))
+            pos = read(obs[obj])
+            out["object"].append(pos)
+            out["at_rest"].append(np.logical_and.accumulate(np.linalg.norm(pos - pos[0], axis=1) < REST_TOLERANCE))
             q = read(obs["robot0_gripper_qpos"])
             out["gripper"].append(q[:, :1] - q[:, 1:2])
-    return {k: np.concatenate(v).astype(np.float64) for k, v in out.items()}
+    return {k: np.concatenate(v) if k == "at_rest" else np.concatenate(v).astype(np.float64) for k, v in out.items()}
 
 
 @dataclass
@@ -57,6 +66,9 @@ def probe(encoder: LandmarkEncoder, path: str | os.PathLike, train_key: str | No
     train = load_frames(path, train_demos, encoder.camera, encoder.image_size, progress)
     valid = load_frames(path, valid_demos, encoder.camera, encoder.image_size, progress)
     y_train, y_valid = probe_targets(path, train_demos), probe_targets(path, valid_demos)
+    rest_train, rest_valid = y_train.pop("at_rest"), y_valid.pop("at_rest")
+    # (frame selection of the training and held-out frames, target) per probed quantity
+    targets = {t: (slice(None), slice(None), t) for t in y_train} | {"object_at_rest": (rest_train, rest_valid, "object")}
 
     torch.manual_seed(0)
     untrained = LandmarkEncoder(encoder.cfg, encoder.camera).to(next(encoder.parameters()).device)
@@ -72,11 +84,11 @@ def probe(encoder: LandmarkEncoder, path: str | os.PathLike, train_key: str | No
         x_train, x_valid = codes_of(train), codes_of(valid)
         result.seconds[name] = time.perf_counter() - start
         result.scores[name], result.axes[name] = {}, {}
-        for target in y_train:
-            model = fit_probe(x_train, y_train[target], train.demo)
-            pred = ridge_predict(model, x_valid)
-            result.scores[name][target] = (r2(y_valid[target], pred), 100 * mean_error(y_valid[target], pred))
-            result.axes[name][target] = (100 * np.abs(y_valid[target] - pred).mean(0)).tolist()
+        for target, (in_train, in_valid, key) in targets.items():
+            model = fit_probe(x_train[in_train], y_train[key][in_train], train.demo[in_train])
+            truth, pred = y_valid[key][in_valid], ridge_predict(model, x_valid[in_valid])
+            result.scores[name][target] = (r2(truth, pred), 100 * mean_error(truth, pred))
+            result.axes[name][target] = (100 * np.abs(truth - pred).mean(0)).tolist()
         if name != "pca32":  # jitter of a coordinate, not of PCA coefficients
             result.jitter[name] = jitter_ratio(x_valid, valid.start)
     return result
