@@ -13,9 +13,9 @@ Part maps are fed at every decoder scale so a landmark can place a few-pixel obj
 With `transport` (Kulkarni et al. 2019, "Transporter"), the decoder's features are the source's
 with the windows around the source's and the target's landmarks erased, and the target's own
 features (of the colour-jittered copy the pose encoder sees, from the same pass) pasted into the
-target's windows. What differs between the frames can then be drawn
-only where a landmark sits, so landmarks are pulled onto what moves (on Can's wide frame the plain
-model parks them on the static robot base, docs/results.md).
+target's windows. What differs between the frames can then be drawn only where a landmark sits,
+so landmarks are pulled onto what moves (on Can's wide frame the plain model parks them on the
+static robot base, docs/results.md).
 """
 
 from __future__ import annotations

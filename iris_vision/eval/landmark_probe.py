@@ -7,7 +7,7 @@ baselines on the same split: PCA-32 of pixels and the same architecture untraine
 `object_at_rest` is the object's position over the frames before it first moves, probed on those
 frames alone: what a policy must read to reach for the object. Over all frames the carried
 object's position is the gripper's, which the arm's landmarks give, and that hides how well the
-resting object is placed (on Can: 3.9 cm over all frames, 5.1 cm on its resting frames).
+resting object is placed.
 """
 
 from __future__ import annotations
