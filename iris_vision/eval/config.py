@@ -94,6 +94,11 @@ def task_horizon(env_args: dict) -> int:
     return int(horizons[name])
 
 
+def run_horizon(cfg: EvalConfig, env_args: dict | None) -> int:
+    """The horizon an evaluation runs with: its own, else the task's (env_args is read only then)."""
+    return int(cfg.horizon or task_horizon(env_args))
+
+
 def load_eval_config(path: str | os.PathLike = EVAL_FILE, overrides: list[str] = (), **fixed) -> EvalConfig:
     """scripts/evaluate.py's settings: configs/eval.yaml (or the file of overrides `path`), then `key=value`
     overrides of any field, then `fixed` (None = keep)."""

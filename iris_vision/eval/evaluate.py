@@ -18,7 +18,7 @@ import numpy as np
 
 from iris_common.files import atomic_output
 from iris_vision import envs, interrupts
-from iris_vision.eval.config import EvalConfig, selection_config, task_horizon
+from iris_vision.eval.config import EvalConfig, run_horizon, selection_config
 from iris_vision.eval.metrics import EpisodeResult, summarize
 from iris_vision.eval.observer import PolicySource, check_obs_mode, load_source
 from iris_vision.eval.pool import run_pool
@@ -72,7 +72,7 @@ def evaluate(source: PolicySource, cfg: EvalConfig | None = None, env_args: dict
     policy = load_source(source)  # early, clear errors (and the env_args and spec) before any worker starts
     check_obs_mode(policy.spec, cfg.obs, str(source) if not callable(source) else "the policy")
     env_args = env_args or policy.env_args
-    horizon = int(cfg.horizon or task_horizon(env_args))
+    horizon = run_horizon(cfg, env_args)
     if cfg.episodes <= 0 or horizon <= 0:
         raise ValueError("episodes and horizon must be positive")
     if cfg.precision not in ("32", "bf16"):

@@ -42,8 +42,8 @@ from iris_vision.eval.config import (
     EvaluationError,
     check_settings,
     eval_config,
+    run_horizon,
     selection_config,
-    task_horizon,
 )
 from iris_vision.eval.evaluate import Evaluation, checkpoint_evaluator, evaluate, write_outputs
 from iris_vision.eval.metrics import one_line
@@ -122,11 +122,11 @@ def check_horizons(cfg: dict, selection: EvalConfig, test: EvalConfig, path: str
     evaluations run with: a horizon from configs/eval.yaml's selection: or the task's (unset) counts too."""
     if not (selection.horizon or test.horizon):
         return  # both the task's
-    task = None
+    env_args = None
     if not (selection.horizon and test.horizon):  # one is the task's, which only the dataset names
         with open_dataset(cfg["dataset"]) as f:
-            task = task_horizon(read_env_args(f))
-    h1, h2 = (int(s.horizon or task) for s in (selection, test))
+            env_args = read_env_args(f)
+    h1, h2 = (run_horizon(s, env_args) for s in (selection, test))
     if h1 != h2:
         o1, o2 = (_horizon_origin(cfg[k], s) for k, s in zip(EVAL_SECTIONS, (selection, test)))
         raise ValueError(f"{path}: train_eval.horizon {h1}{o1} differs from final_eval.horizon {h2}{o2}; a checkpoint "
