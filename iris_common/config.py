@@ -53,5 +53,10 @@ def apply_overrides(cfg: dict, overrides: list[str], open_sections: tuple[str, .
             node = node[part]
         if leaf not in node and not (len(parents) == 1 and parents[0] in open_sections):
             raise ValueError(f"override '{item}': unknown key '{key}'; keys here: {sorted(node)}")
-        node[leaf] = yaml.safe_load(raw)
+        try:
+            node[leaf] = yaml.safe_load(raw)
+        except yaml.YAMLError as e:
+            problem = str(getattr(e, "problem", None) or e).splitlines()[0]
+            raise ValueError(f"override '{item}': the value is not YAML ({problem}); quote a list item that holds "
+                             "'=' or brackets, e.g. \"train_overrides=['data.obs_keys=[a,b]']\"") from None
     return cfg

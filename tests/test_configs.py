@@ -8,7 +8,7 @@ import sys
 import pytest
 import yaml
 
-from iris_common.config import load_yaml
+from iris_common.config import apply_overrides, load_yaml
 from iris_vision.algos import ALGOS, algo_class, check_algo
 from iris_vision.algos.base import PolicyModule
 from iris_vision.algos.config import algo_config, load_config
@@ -159,3 +159,13 @@ def test_iris_no_goal_vae_is_iris_yaml_and_its_differences():
     gr = load_config("iris_no_goal_vae", ["configs/iris/graph_reach.yaml"])["algo"]
     assert gr["goal"]["hidden"] == [256, 256] and gr["goal"]["residual"] is True and gr["actor"]["lstm_hidden"] == 128
     assert gr["horizon"] == iris["horizon"] == 10
+
+
+# --- overrides -------------------------------------------------------------------------------------
+def test_an_override_that_is_not_yaml_is_one_line_naming_it_and_quoted_lists_work():
+    cfg = {"train_overrides": [], "data": {"obs_keys": None}}
+    with pytest.raises(ValueError, match=r"override 'train_overrides=\[a=1,k=\[x\]\]': the value is not YAML.*quote"):
+        apply_overrides(cfg, ["train_overrides=[a=1,k=[x]]"])
+    out = apply_overrides(cfg, ["train_overrides=[a=1, 'data.obs_keys=[x,y]']", "data.obs_keys=[x, y]"])
+    assert out["train_overrides"] == ["a=1", "data.obs_keys=[x,y]"] and out["data"]["obs_keys"] == ["x", "y"]
+    assert apply_overrides(out, out["train_overrides"][1:])["data"]["obs_keys"] == ["x", "y"]
