@@ -204,6 +204,58 @@ def test_image_proprio_rollout_adds_the_robot_state_to_live_landmarks(image_iris
         evaluate(str(ckpt), EvalConfig(episodes=1, workers=0, horizon=2, obs="image", progress=False))
 
 
+def test_image_relative_policy_sees_each_landmark_from_the_gripper_as_trained(image_iris, rendered_lift_file, tmp_path):
+    import h5py
+    import mujoco
+
+    from iris_vision.algos import load_policy
+    from iris_vision.data.sequence import DataConfig, SequenceDataModule
+    from iris_vision.envs.robosuite_env import RobosuiteEnv
+    from iris_vision.envs.robosuite_tasks import PROPRIO_KEYS
+    from iris_vision.eval.observer import Observer
+    from iris_vision.render.cameras import project, with_camera
+    from iris_vision.training.run import train
+
+    from iris_helpers import tiny_config
+
+    _, lm = image_iris
+    train(tiny_config("iris", max_steps=3), rendered_lift_file, tmp_path / "run", obs_mode="image_relative", landmark_ckpt=lm,
+          progress=False)
+    ckpt = tmp_path / "run" / "policy.ckpt"
+    ev = evaluate(str(ckpt), EvalConfig(episodes=1, num_envs=1, workers=0, horizon=4, out=str(tmp_path / "eval"),
+                                        obs="image_relative", progress=False))
+    assert [e.length for e in ev.episodes] == [4] and ev.metrics["errors"] == 0
+
+    # Live: landmarks minus the eef's image position (the renderer's own projection), then proprioception.
+    policy = load_policy(ckpt)
+    assert policy.spec.keys == ["landmarks", "landmarks_to_eef", *PROPRIO_KEYS] and policy.spec.dim == 73
+    observer = Observer(policy, EvalConfig())
+    env = RobosuiteEnv(policy.env_args, render=observer.render)
+    raw = env.reset(seed=1000)
+    obs, frames = observer.observe([env], [raw])
+    x = policy.flat_obs(obs).numpy()[0]
+    camera, size = policy.encoder.camera, policy.encoder.image_size
+    model = mujoco.MjModel.from_xml_string(with_camera(env.model_xml(), policy.env_args["env_name"], camera))
+    data = mujoco.MjData(model)
+    mujoco.mj_kinematics(model, data)
+    mujoco.mj_camlight(model, data)
+    eef_xy = project(model, data, camera, raw["robot0_eef_pos"], size)[0] * 2 / size - 1  # pixels -> -1..1
+    env.close()
+    landmarks = policy.encoder(frames).numpy()[0]
+    assert np.allclose(x[:32], landmarks) and np.allclose(x[32:64], (landmarks.reshape(16, 2) - eef_xy).ravel(), atol=1e-5)
+    assert np.allclose(x[64:], np.concatenate([raw[k] for k in PROPRIO_KEYS]))
+
+    # Training computed the same columns from the file's frames and eef positions.
+    dm = SequenceDataModule(DataConfig(path=str(rendered_lift_file), obs_mode="image_relative", filter_key=None,
+                                       landmark_ckpt=str(lm)),
+                            encoder=policy.encoder)
+    with h5py.File(rendered_lift_file, "r") as f:
+        eef = f["data/demo_0/obs/robot0_eef_pos"][2]
+    row = dm.seq.obs[2].numpy()
+    assert np.allclose(row[32:64], (row[:32].reshape(16, 2) - (np.r_[eef, 1] @ np.asarray(dm.spec.projection).T)[:2]
+                                    / (np.r_[eef, 1] @ np.asarray(dm.spec.projection).T)[2]).ravel(), atol=1e-5)
+
+
 def test_a_checkpoint_evaluated_in_another_observation_mode_is_a_clear_error(image_iris, tmp_path, capsys):
     from iris_vision.eval.config import EvaluationError
 

@@ -23,7 +23,7 @@ import torch
 
 from iris_common.files import file_sha256
 from iris_vision.algos import algo_class
-from iris_vision.data.observations import LANDMARK_KEY, ObsSpec
+from iris_vision.data.observations import EEF_POS_KEY, LANDMARK_KEY, RELATIVE_KEY, ObsSpec, landmarks_to_eef
 from landmark.checkpoints import CheckpointError, load_checkpoint
 
 EMBED_ENCODER_MAX_BYTES = 20 * 1024 * 1024
@@ -101,6 +101,8 @@ class PolicyModule(L.LightningModule):
         else:
             if self.spec.image and LANDMARK_KEY not in obs:  # image_proprio's low-dim keys stay beside the landmarks
                 obs = {**obs, LANDMARK_KEY: self.encoder(obs[f"{self.spec.camera}_image"])}
+            if RELATIVE_KEY in self.spec.keys and RELATIVE_KEY not in obs:  # derived, as in training (data/sequence.py)
+                obs = {**obs, RELATIVE_KEY: landmarks_to_eef(obs[LANDMARK_KEY], obs[EEF_POS_KEY], self.spec.projection)}
             parts = []
             for key, width in zip(self.spec.keys, self.spec.dims):
                 if key not in obs:

@@ -7,6 +7,8 @@ import os
 from collections.abc import Iterable
 from dataclasses import asdict, dataclass
 
+import numpy as np
+
 from iris_common.hdf5 import DatasetError
 from iris_vision import envs
 from iris_vision.envs import robosuite_tasks
@@ -15,19 +17,48 @@ from iris_vision.envs import robosuite_tasks
 # files made by its dataset_states_to_obs.py have that name: robomimic's name -> robosuite's.
 ROBOMIMIC_KEY_ALIASES = {"object": "object-state"}
 LANDMARK_KEY = "landmarks"
+# Each landmark's offset from the end effector's image position, computed from the landmarks, the
+# robot's eef position and the camera (never stored): robosuite's Can_to_robot0_eef_pos, in the image.
+RELATIVE_KEY = "landmarks_to_eef"
+EEF_POS_KEY = robosuite_tasks.TRACE_KEY
 # What a policy observes (`--obs`): low-dim state keys; landmarks of frames only (the paper's
-# setting); or landmarks plus the robot's proprioception.
-OBS_MODES = ("low_dim", "image", "image_proprio")
-IMAGE_MODES = ("image", "image_proprio")  # modes that read frames: live rendering, a landmark encoder
+# setting); landmarks plus the robot's proprioception; or those plus each landmark relative to the gripper.
+OBS_MODES = ("low_dim", "image", "image_proprio", "image_relative")
+IMAGE_MODES = ("image", "image_proprio", "image_relative")  # modes that read frames: live rendering, a landmark encoder
 
 
 def mode_keys(mode: str) -> list[str] | None:
     """The observation keys a mode fixes, in the order they are concatenated; None for low_dim (the config's keys).
     image_proprio adds the robot's proprioception keys (robosuite_tasks.PROPRIO_KEYS) to the landmarks, in any
-    environment: a file without them is refused by name when read."""
+    environment: a file without them is refused by name when read. image_relative adds RELATIVE_KEY too."""
     if mode not in OBS_MODES:
         raise ValueError(f"obs mode {mode!r}: choose one of {', '.join(OBS_MODES)}")
-    return {"image": [LANDMARK_KEY], "image_proprio": [LANDMARK_KEY, *robosuite_tasks.PROPRIO_KEYS]}.get(mode)
+    proprio = list(robosuite_tasks.PROPRIO_KEYS)
+    return {"image": [LANDMARK_KEY], "image_proprio": [LANDMARK_KEY, *proprio],
+            "image_relative": [LANDMARK_KEY, RELATIVE_KEY, *proprio]}.get(mode)
+
+
+def eef_projection(env_args: dict, camera: str) -> np.ndarray:
+    """The (3, 4) projection of `camera` in the task's scene (render/cameras.landmark_projection), for RELATIVE_KEY."""
+    from iris_vision.render.cameras import landmark_projection, with_camera
+
+    if envs.is_graph_reach(env_args):
+        raise ValueError("--obs image_relative needs a robot's end effector: it is for robosuite tasks, not Graph Reach")
+    env = envs.make_env(env_args)
+    try:
+        xml = with_camera(env.model_xml(), env_args["env_name"], camera)
+    finally:
+        env.close()
+    return landmark_projection(xml, camera)
+
+
+def landmarks_to_eef(landmarks, eef_pos, projection) -> np.ndarray:
+    """(N, 2K) landmark coordinates minus the (x, y) image position of the end effector (N, 3 metres)
+    under `projection` (3, 4), landmark by landmark: what a policy needs to reach for whatever a landmark sits on."""
+    landmarks, eef_pos = np.asarray(landmarks, np.float32), np.asarray(eef_pos, np.float64)
+    image = np.concatenate([eef_pos, np.ones((len(eef_pos), 1))], 1) @ np.asarray(projection, np.float64).T
+    xy = (image[:, :2] / image[:, 2:]).astype(np.float32)
+    return (landmarks.reshape(len(landmarks), -1, 2) - xy[:, None]).reshape(landmarks.shape)
 
 
 def default_obs_keys(env_args: dict, stored: Iterable[str] = ()) -> list[str]:
@@ -54,6 +85,7 @@ class ObsSpec:
     landmark_ckpt: str | None = None
     landmark_sha256: str | None = None
     render_spec: dict | None = None  # how the frames were rendered (data.attrs['render_spec']), for live rendering
+    projection: list | None = None  # image_relative: the camera's (3, 4) eef_projection, for RELATIVE_KEY
 
     @property
     def dim(self) -> int:

@@ -25,7 +25,17 @@ import torch
 from torch.utils.data import DataLoader, IterableDataset
 
 from iris_common.files import file_sha256
-from iris_vision.data.observations import IMAGE_MODES, LANDMARK_KEY, ObsSpec, default_obs_keys, mode_keys
+from iris_vision.data.observations import (
+    EEF_POS_KEY,
+    IMAGE_MODES,
+    LANDMARK_KEY,
+    RELATIVE_KEY,
+    ObsSpec,
+    default_obs_keys,
+    eef_projection,
+    landmarks_to_eef,
+    mode_keys,
+)
 from iris_vision.data.robomimic_hdf5 import (
     DatasetError,
     demo_names,
@@ -85,8 +95,8 @@ def _read_obs(g: h5py.Group, path, name: str, key: str, mode: str = "low_dim") -
     if "obs" not in g or key not in g["obs"]:
         if key == LANDMARK_KEY:
             fix = "encode the frames first (obs/landmarks) or pass --landmark-ckpt"
-        elif mode == "image_proprio":
-            fix = (f"--obs image_proprio needs the robot's proprioception {mode_keys(mode)[1:]} beside the frames: render "
+        elif mode in ("image_proprio", "image_relative"):
+            fix = (f"--obs {mode} needs the robot's proprioception {mode_keys(mode)[1:]} beside the frames: render "
                    "from a file that stores them (scripts/render_images.py keeps every obs key), or train with --obs image")
         else:
             fix = "choose keys the file has with --set data.obs_keys=[...]"
@@ -123,9 +133,11 @@ def load_sequences(
     encoder: FrameEncoder | None = None,
     camera: str | None = None,
     mode: str = "low_dim",
+    projection: np.ndarray | None = None,
 ) -> tuple[Sequences, list[int], dict]:
     """Read a split into tensors. Returns the sequences, each key's width, and the file's env_args.
-    With `encoder`, the landmark key is computed from `obs/<camera>_image` instead of read.
+    With `encoder`, the landmark key is computed from `obs/<camera>_image` instead of read; RELATIVE_KEY
+    is computed from the landmarks and the eef position with `projection`.
     `mode` (the observation mode) only shapes the fix a missing key's error suggests."""
     with open_dataset(path) as f:
         env_args = read_env_args(f)
@@ -136,8 +148,13 @@ def load_sequences(
         obs_rows, acts, rews, dones, lengths, dims = [], [], [], [], [], None
         for name in names:
             g = f["data"][name]
-            parts = [_encode_frames(g, path, name, camera, encoder) if (encoder is not None and k == LANDMARK_KEY)
-                     else _read_obs(g, path, name, k, mode) for k in spec_keys]
+            read_keys = dict.fromkeys([k for k in spec_keys if k != RELATIVE_KEY]
+                                      + ([LANDMARK_KEY, EEF_POS_KEY] if RELATIVE_KEY in spec_keys else []))
+            rows = {k: _encode_frames(g, path, name, camera, encoder) if (encoder is not None and k == LANDMARK_KEY)
+                    else _read_obs(g, path, name, k, mode) for k in read_keys}
+            if RELATIVE_KEY in spec_keys:
+                rows[RELATIVE_KEY] = landmarks_to_eef(rows[LANDMARK_KEY], rows[EEF_POS_KEY], projection)
+            parts = [rows[k] for k in spec_keys]
             widths = [p.shape[1] for p in parts]
             if dims is None:
                 dims = widths
@@ -251,8 +268,17 @@ class SequenceDataModule(L.LightningDataModule):
                 image_size = (render or {}).get("size")
         else:
             keys = list(cfg.obs_keys or default_obs_keys(env_args, stored_keys))
-        self.seq, dims, self.env_args = load_sequences(cfg.path, keys, cfg.filter_key, encoder, camera, cfg.obs_mode)
-        self.spec = ObsSpec(cfg.obs_mode, keys, dims, camera, image_size, ckpt, sha, render)
+        projection = None
+        if RELATIVE_KEY in keys:
+            try:
+                if camera is None:
+                    raise ValueError("the landmarks' camera is unknown (no data.attrs['landmark_camera'] or render_spec)")
+                projection = eef_projection(env_args, camera)
+            except ValueError as e:
+                raise DatasetError(cfg.path, str(e), "train with --obs image_proprio or image") from None
+        self.seq, dims, self.env_args = load_sequences(cfg.path, keys, cfg.filter_key, encoder, camera, cfg.obs_mode, projection)
+        self.spec = ObsSpec(cfg.obs_mode, keys, dims, camera, image_size, ckpt, sha, render,
+                            None if projection is None else projection.tolist())
         # A demo shorter than T is padded (robomimic's pad_seq_length), but with every demo shorter no
         # window holds T real steps: no goal T steps ahead, no T-step return, and yet training would run.
         longest = int(self.seq.lengths.max())
@@ -264,7 +290,8 @@ class SequenceDataModule(L.LightningDataModule):
         self.sampler = WindowSampler(self.seq, cfg.seq_length, cfg.pad_end)
 
     def _pool_landmarks(self, std: torch.Tensor) -> torch.Tensor:
-        """Per-dimension std with the landmark columns replaced by their pooled std, sqrt(mean variance).
+        """Per-dimension std with the landmark columns replaced by their pooled std, sqrt(mean variance)
+        (and, apart, the columns of their offsets from the gripper, RELATIVE_KEY).
 
         Landmark coordinates share one scale rather than one each: a per-dimension z-score blows the
         sub-pixel jitter of a nearly static landmark up to unit variance, as large to the networks as
@@ -272,11 +299,11 @@ class SequenceDataModule(L.LightningDataModule):
         landmark moves, against the others, survives normalisation. (The alternative, a ~1 px floor
         under per-dimension stds, would depend on the frame size and still rescale each landmark on
         its own.) Low-dim keys (eef pose, gripper...) are in different units and keep their own."""
-        if LANDMARK_KEY not in self.spec.keys:
-            return std
-        cols = self.spec.columns(LANDMARK_KEY)
         std = std.clone()
-        std[cols] = std[cols].pow(2).mean().sqrt()
+        for key in (LANDMARK_KEY, RELATIVE_KEY):  # each in image units; the offsets spread wider than the positions
+            if key in self.spec.keys:
+                cols = self.spec.columns(key)
+                std[cols] = std[cols].pow(2).mean().sqrt()
         return std
 
     def obs_stats(self) -> tuple[torch.Tensor, torch.Tensor]:

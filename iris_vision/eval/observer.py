@@ -6,7 +6,8 @@ low-dim state keys, or, for `--obs image` policies, a frame rendered live with t
 fast-mesh settings the training frames were made with (`env.render()` gives the same pixels a
 replayed dataset frame has) and encoded by the checkpoint's landmark encoder into `landmarks`
 (B, 32). `--obs image_proprio` policies get those landmarks and, beside them, the robot's
-proprioception keys from the environment's step observation, as low-dim policies get their keys.
+proprioception keys from the environment's step observation, as low-dim policies get their keys;
+`--obs image_relative` ones also compute each landmark's offset from the gripper (in the policy).
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ from typing import Any
 import numpy as np
 
 from iris_vision.algos import load_policy
-from iris_vision.data.observations import IMAGE_MODES, LANDMARK_KEY, OBS_MODES, ROBOMIMIC_KEY_ALIASES
+from iris_vision.data.observations import IMAGE_MODES, LANDMARK_KEY, OBS_MODES, RELATIVE_KEY, ROBOMIMIC_KEY_ALIASES
 from iris_vision.eval.config import EvalConfig, EvaluationError
 
 PolicySource = str | os.PathLike | Callable[[], Any]  # a checkpoint, or a picklable factory
@@ -67,7 +68,8 @@ class Observer:
 
         spec = policy.spec
         self.image = check_obs_mode(spec, cfg.obs) in IMAGE_MODES
-        self.low_dim_keys = [k for k in spec.keys if not (self.image and k == LANDMARK_KEY)]
+        # From the step observation: all but the landmarks and what the policy derives from them (RELATIVE_KEY)
+        self.low_dim_keys = [k for k in spec.keys if not (self.image and k in (LANDMARK_KEY, RELATIVE_KEY))]
         self.aliases = ROBOMIMIC_KEY_ALIASES  # a policy trained on robomimic's files names some keys its way
         # The landmark part of an observation vector, e.g. of IRIS's held goal (for the videos' goal marks)
         self.landmark_cols = spec.columns(LANDMARK_KEY) if self.image else None

@@ -51,7 +51,7 @@ from iris_vision.experiment.report import subset_dir
 from landmark.checkpoints import load_checkpoint
 
 REQUIRED = ("name", "dataset", "algos", "seeds", "subsets")
-# obs: low_dim, image or image_proprio (iris_vision.data.sequence.OBS_MODES), for training and evaluation alike
+# obs: one of iris_vision.data.observations.OBS_MODES, for training and evaluation alike
 # The selection seeds' default, from its one home, configs/eval.yaml's selection: (which a training
 # config's rollout: starts from too).
 TRAIN_EVAL_SEED = selection_config().seed

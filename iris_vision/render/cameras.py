@@ -74,6 +74,24 @@ def project(model: mujoco.MjModel, data: mujoco.MjData, camera: str, points: np.
     return _pinhole(rel, model.cam_fovy[cam], size)
 
 
+def landmark_projection(xml: str, camera: str) -> np.ndarray:
+    """(3, 4) matrix P taking a world point p to the landmarks' normalised image coordinates:
+    (x, y) = (P @ [p, 1])[:2] / (P @ [p, 1])[2], x along columns and y down the upright frame, both -1..1
+    over the frame (landmark/spatial.py's convention; a frame's size cancels out). The camera must be
+    fixed in the world, as robosuite's cameras and the framed camera are."""
+    model = mujoco.MjModel.from_xml_string(xml)
+    data = mujoco.MjData(model)
+    mujoco.mj_kinematics(model, data)
+    mujoco.mj_camlight(model, data)
+    cam = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, camera)
+    if cam < 0:
+        raise ValueError(f"camera {camera!r} is not in the model")
+    rot, pos = data.cam_xmat[cam].reshape(3, 3), data.cam_xpos[cam]
+    k = 1.0 / np.tan(np.radians(model.cam_fovy[cam]) / 2)  # _pinhole's focal over half the frame
+    rows = np.stack([k * rot[:, 0], -k * rot[:, 1], -rot[:, 2]])  # camera frame: x right, y up, looking along -z
+    return np.concatenate([rows, -(rows @ pos)[:, None]], 1)
+
+
 def _pinhole(rel: np.ndarray, fovy: float, size: int) -> np.ndarray:
     """Camera-frame points (x right, y up, looking along -z) -> upright pixel coordinates (column, row)."""
     focal = (size / 2) / np.tan(np.radians(fovy) / 2)

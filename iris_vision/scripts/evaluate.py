@@ -3,12 +3,12 @@
 
     python scripts/evaluate.py --ckpt policy.ckpt [--ckpt other.ckpt ...] [--episodes 100] [--horizon H]
         [--workers W] [--seed S] [--video K] [--out DIR] [--dataset F.hdf5] [--config configs/eval.yaml]
-        [--set key=value ...] [--obs low_dim|image|image_proprio]
+        [--set key=value ...] [--obs low_dim|image|image_proprio|image_relative]
 
 Episode i uses seed S + i (default 1000), so every model meets the same task instances. Image
-policies (trained with --obs image or image_proprio) render every frame live and encode it with
-their landmark encoder; image_proprio ones also read the robot's eef pose and gripper from the
-simulator. Each checkpoint records its observation mode; with --obs, one trained in another mode
+policies (trained with --obs image, image_proprio or image_relative) render every frame live and
+encode it with their landmark encoder; image_proprio and image_relative ones also read the robot's
+eef pose and gripper from the simulator. Each checkpoint records its observation mode; with --obs, one trained in another mode
 is an error. Writes DIR/metrics.json (success_rate, mean_success_length, task_return, episodes,
 errors, wall_s, env_steps_per_s, per_episode), DIR/eval_config.yaml, DIR/traces.npz (positions
 per step), and with --video K: DIR/videos/episode_<i>.mp4 and DIR/contact_sheet.png.

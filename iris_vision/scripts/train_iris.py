@@ -1,7 +1,7 @@
 #!/usr/bin/env python
 """Train IRIS, its ablations or a baseline offline from a robomimic-layout HDF5 file.
 
-    python scripts/train_iris.py --obs {low_dim,image,image_proprio} --dataset F.hdf5 --out DIR
+    python scripts/train_iris.py --obs {low_dim,image,image_proprio,image_relative} --dataset F.hdf5 --out DIR
         [--algo iris|iris_no_q|iris_no_goal_vae|bc|bc_rnn|bcq] [--config YAML ...]
         [--set section.key=value ...] [--seed S] [--max-steps N] [--filter-key K]
         [--landmark-ckpt C] [--resume]
@@ -20,8 +20,10 @@ optimizer steps, as in one process; train.batch_size is per process; rank 0 alon
 
 --obs: low_dim reads state keys (data.obs_keys); image reads only the 16 landmarks (32-D) of the
 frames, the paper's setting; image_proprio reads the landmarks plus robot0_eef_pos, robot0_eef_quat
-and robot0_gripper_qpos (41-D on robosuite), robomimic's image-policy observations. The mode is
-recorded in the checkpoint, and the evaluator renders frames live for both image modes.
+and robot0_gripper_qpos (41-D on robosuite), robomimic's image-policy observations; image_relative
+adds each landmark's offset from the end effector's image position (73-D; robosuite's
+Can_to_robot0_eef_pos, in the image), computed from the landmarks, robot0_eef_pos and the camera.
+The mode is recorded in the checkpoint, and the evaluator renders frames live for every image mode.
 """
 
 from __future__ import annotations
@@ -48,7 +50,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--seed", type=int)
     p.add_argument("--max-steps", type=int)
     p.add_argument("--filter-key", help="train / valid / best_10 / best_50, or 'none' for all demos")
-    p.add_argument("--landmark-ckpt", help="--obs image / image_proprio: compute landmarks from frames with this encoder")
+    p.add_argument("--landmark-ckpt", help="image modes: compute landmarks from frames with this encoder")
     p.add_argument("--out", required=True)
     p.add_argument("--resume", action="store_true")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
