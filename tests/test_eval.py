@@ -256,6 +256,36 @@ def test_image_relative_policy_sees_each_landmark_from_the_gripper_as_trained(im
                                     / (np.r_[eef, 1] @ np.asarray(dm.spec.projection).T)[2]).ravel(), atol=1e-5)
 
 
+def test_goal_trace_shows_the_proposals_and_the_value_pick_of_each_replanning(image_iris, rendered_lift_file, tmp_path, capsys):
+    import torch
+
+    from iris_vision.algos import load_policy
+    from iris_vision.eval.goal_trace import trace_goals
+    from iris_vision.scripts import trace_goals as trace_script
+    from iris_vision.training.run import train
+
+    from iris_helpers import tiny_config
+
+    image_ckpt, lm = image_iris
+    train(tiny_config("iris", max_steps=3), rendered_lift_file, tmp_path / "run", obs_mode="image_proprio", landmark_ckpt=lm,
+          progress=False)
+    policy = load_policy(tmp_path / "run" / "policy.ckpt")
+    T, m = policy.cfg["horizon"], policy.cfg["goal"]["num_samples"]
+    rows = trace_goals(policy, seed=1000, steps=T + 1)
+    assert [r.step for r in rows] == [0, T]  # one row per re-planning
+    candidates, values = policy.last_proposal
+    assert candidates.shape == (1, m, policy.spec.dim) and values.shape == (1, m)
+    # the held goal is the candidate of highest value
+    assert torch.allclose(policy.current_goal(), candidates[0, values[0].argmax()] * policy.obs_std + policy.obs_mean)
+    assert all(-1 <= r.proposed_cos <= 1 and -1 <= r.chosen_cos <= 1 and r.value_max >= r.value_mean for r in rows)
+    assert rows[-1].value_max == pytest.approx(float(values.max()))
+    assert trace_script.main(["--ckpt", str(tmp_path / "run" / "policy.ckpt"), "--steps", "3"]) == 0
+    assert "| 0 |" in capsys.readouterr().out
+    # an --obs image policy observes no end effector: its goals cannot be traced against the object
+    assert trace_script.main(["--ckpt", str(image_ckpt), "--steps", "3"]) == 2
+    assert "does not observe robot0_eef_pos" in capsys.readouterr().err
+
+
 def test_a_checkpoint_evaluated_in_another_observation_mode_is_a_clear_error(image_iris, tmp_path, capsys):
     from iris_vision.eval.config import EvaluationError
 

@@ -90,22 +90,27 @@ class IRIS(PolicyModule):
     # --- acting -----------------------------------------------------------------------------
     def reset(self) -> None:
         self._state, self._goal, self._t = None, None, 0
+        self.last_proposal: tuple[torch.Tensor, torch.Tensor | None] | None = None
 
     def current_goal(self) -> torch.Tensor | None:
         """The goal held for the current T steps in raw observation units (B, D), for videos; None before acting."""
         return None if self._goal is None else self._goal.float() * self.obs_std + self.obs_mean
 
     def propose_goals(self, obs: torch.Tensor) -> torch.Tensor:
-        """The goal to hold for the next T steps, (B, D) normalised."""
+        """The goal to hold for the next T steps, (B, D) normalised. The cVAE's candidates (B, M, D) and
+        their values (B, M; None without a value) stay in `last_proposal` (scripts/trace_goals.py reads them)."""
         if not self.goal_vae:
             return self.from_code(self.goals(obs), obs)
         if self.value is None:
-            return self.from_code(self.goals.sample(obs, 1)[:, 0], obs)
+            candidates = self.from_code(self.goals.sample(obs, 1), obs.unsqueeze(1))
+            self.last_proposal = (candidates, None)
+            return candidates[:, 0]
         m = self.cfg["goal"]["num_samples"]
         candidates = self.from_code(self.goals.sample(obs, m), obs.unsqueeze(1))  # (B, M, D)
         v = self.value.value(candidates.reshape(-1, obs.shape[1]), self.cfg["critic"]["value_action_samples"])
-        best = v.reshape(len(obs), m).argmax(1)
-        return candidates[torch.arange(len(obs)), best]
+        v = v.reshape(len(obs), m)
+        self.last_proposal = (candidates, v)
+        return candidates[torch.arange(len(obs)), v.argmax(1)]
 
     def _act(self, obs: torch.Tensor) -> torch.Tensor:
         if self._t % self.cfg["horizon"] == 0:
