@@ -1,5 +1,5 @@
 """What results/ ships: the landmark encoders load weights-only and read live frames of their camera; the
-Lift policy acts in the simulator from live-rendered frames and lifts the cube; the Can state policy
+Lift policies act in the simulator from live-rendered frames and lift the cube; the Can state policy
 puts the can in its bin."""
 
 import numpy as np
@@ -16,6 +16,7 @@ from landmark import LandmarkEncoder
 from conftest import ROOT
 
 POLICY = ROOT / "results" / "policies" / "lift_image_proprio_iris.ckpt"
+RELATIVE_POLICY = ROOT / "results" / "policies" / "lift_image_relative_iris.ckpt"
 CAN_STATE_POLICY = ROOT / "results" / "policies" / "can_lowdim_iris.ckpt"
 SHIPPED = {"lift": ROOT / "results" / "landmarks" / "lift.ckpt", "can": ROOT / "results" / "landmarks" / "can.ckpt"}
 
@@ -41,6 +42,14 @@ def test_shipped_lift_policy_lifts_the_cube_from_live_frames():
     # Test instance 1000 (docs/results.md, Table I): 84 steps in this setting; 150 leaves room, 500 is the protocol's
     cfg = EvalConfig(episodes=1, seed=1000, horizon=150, workers=0, num_envs=1, obs="image_proprio", progress=False)
     ev = evaluate(str(POLICY), cfg)
+    assert ev.episodes[0].error is None and ev.episodes[0].success
+
+
+def test_shipped_lift_relative_policy_lifts_the_cube_from_live_frames():
+    # Test instance 1000 (docs/results.md, Table I): 171 steps in this setting (90 in the table's groups of 5,
+    # whose goal samples differ); 300 leaves room, 500 is the protocol's
+    cfg = EvalConfig(episodes=1, seed=1000, horizon=300, workers=0, num_envs=1, obs="image_relative", progress=False)
+    ev = evaluate(str(RELATIVE_POLICY), cfg)
     assert ev.episodes[0].error is None and ev.episodes[0].success
 
 
