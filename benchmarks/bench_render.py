@@ -90,11 +90,12 @@ def main() -> None:
     quiet = dict(check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     with tempfile.TemporaryDirectory() as tmp:
         src, out, ref = f"{tmp}/states.hdf5", f"{tmp}/frames.hdf5", f"{tmp}/baseline.npy"
-        subprocess.run([*COLLECT, "--task", args.task, "--num-demos", str(args.demos),
+        # --policy random: --steps is the random policy's demo length; collect's default (scripted)
+        # ignores it and ends each demo at its success, so the frame count would not be demos x steps.
+        subprocess.run([*COLLECT, "--task", args.task, "--policy", "random", "--num-demos", str(args.demos),
                         "--steps", str(args.steps), "--out", src], **quiet)
-        n = args.demos * args.steps
         # Simplified meshes are made once per machine and cached: warm the cache on a tiny file first.
-        subprocess.run([*COLLECT, "--task", args.task, "--num-demos", "1", "--steps", "2",
+        subprocess.run([*COLLECT, "--task", args.task, "--policy", "random", "--num-demos", "1", "--steps", "2",
                         "--out", f"{tmp}/tiny.hdf5"], **quiet)
         subprocess.run([*RENDER, "--dataset", f"{tmp}/tiny.hdf5", "--out", f"{tmp}/warm.hdf5",
                         "--quiet", "--workers", "1", "--camera", args.camera, "--size", str(args.size)], **quiet)
@@ -109,10 +110,12 @@ def main() -> None:
         with h5py.File(out, "r") as f:
             ours = np.concatenate([f["data"][k]["obs"][f"{args.camera}_image"][()] for k in demo_names(f)])
         base = np.load(ref)
+    n = len(ours)  # the frames rendered, counted
     diff = ours.astype(np.float64) - base
     mse = float((diff**2).mean())
     psnr = 10 * np.log10(255**2 / mse) if mse > 0 else float("inf")
-    print(f"{args.task}, {n} frames at {args.size}x{args.size} ({args.demos} demos x {args.steps}), whole processes:")
+    print(f"{args.task}, {n} frames at {args.size}x{args.size} ({args.demos} demos x {args.steps}, {args.camera}), "
+          "whole processes:")
     print(f"  robosuite loop ({args.baseline[:3]}) : {n / t_base:6.1f} frames/s  ({t_base:.1f} s)")
     print(f"  render_images.py ({args.workers} w) : {n / t_ours:6.1f} frames/s  ({t_ours:.1f} s)")
     print(f"  ratio                  : {t_base / t_ours:6.2f}x")
