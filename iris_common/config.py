@@ -57,6 +57,7 @@ def apply_overrides(cfg: dict, overrides: list[str], open_sections: tuple[str, .
             node[leaf] = yaml.safe_load(raw)
         except yaml.YAMLError as e:
             problem = str(getattr(e, "problem", None) or e).splitlines()[0]
-            raise ValueError(f"override '{item}': the value is not YAML ({problem}); quote a list item that holds "
-                             "'=' or brackets, e.g. \"train_overrides=['data.obs_keys=[a,b]']\"") from None
+            hint = ("; quote a list item that holds '=' or brackets, e.g. \"train_overrides=['data.obs_keys=[a,b]']\""
+                    if "=" in raw else "; fix: write it as YAML (closed brackets, quoted strings)")
+            raise ValueError(f"override '{item}': the value is not YAML ({problem}){hint}") from None
     return cfg

@@ -277,8 +277,8 @@ def test_goal_trace_shows_the_proposals_and_the_value_pick_of_each_replanning(im
     assert candidates.shape == (1, m, policy.spec.dim) and values.shape == (1, m)
     # the held goal is the candidate of highest value
     assert torch.allclose(policy.current_goal(), candidates[0, values[0].argmax()] * policy.obs_std + policy.obs_mean)
-    assert all(-1 <= r.proposed_cos <= 1 and -1 <= r.chosen_cos <= 1 and r.value_max >= r.value_mean for r in rows)
-    assert rows[-1].value_max == pytest.approx(float(values.max()))
+    assert all(-1 <= r.proposed_cos <= 1 and -1 <= r.chosen_cos <= 1 and r.value_held >= r.value_mean for r in rows)
+    assert rows[-1].value_held == pytest.approx(float(values.max()))
     assert trace_script.main(["--ckpt", str(tmp_path / "run" / "policy.ckpt"), "--steps", "3"]) == 0
     assert "| 0 |" in capsys.readouterr().out
     # an --obs image policy observes no end effector: its goals cannot be traced against the object

@@ -165,6 +165,9 @@ def test_image_proprio_without_proprio_keys_is_a_clear_error(tmp_path):
     with pytest.raises(DatasetError, match=r"'obs/robot0_eef_pos'.*has no observation.*; fix: --obs image_proprio needs"):
         SequenceDataModule(DataConfig(path=str(path), obs_mode="image_proprio"))
     SequenceDataModule(DataConfig(path=str(path), obs_mode="image"))  # landmarks alone are enough for image
+    with pytest.raises(DatasetError, match=r"is a Graph Reach file: --obs image_relative needs a robot's end effector; "
+                                           r"fix: train with --obs image"):
+        SequenceDataModule(DataConfig(path=str(path), obs_mode="image_relative"))
 
 
 def test_resuming_in_another_observation_mode_is_a_clear_error(tmp_path):

@@ -9,7 +9,7 @@
 # With proprioception: --set obs=image_proprio --set "algos=[iris,bc_rnn]" --out runs/experiments/can_small_proprio
 name: can_small
 dataset: data/can_framed_landmarks.hdf5
-obs: image                            # landmarks only; image_proprio adds eef pose and gripper (41-D)
+obs: image                            # landmarks only; image_proprio adds eef pose and gripper (41-D); image_relative the offsets (73-D)
 landmark_ckpt: results/landmarks/can.ckpt
 algos: [iris, bc_rnn, iris_no_q]
 seeds: [0, 1, 2]

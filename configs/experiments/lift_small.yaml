@@ -9,7 +9,7 @@
 # Dataset-size study: --set "subsets=[train,best_50,best_10]".
 name: lift_small
 dataset: data/lift_framed_landmarks.hdf5
-obs: image                            # landmarks only; image_proprio adds eef pose and gripper (41-D); low_dim
+obs: image                            # landmarks only; image_proprio adds eef pose and gripper (41-D); image_relative the offsets (73-D); low_dim
 landmark_ckpt: results/landmarks/lift.ckpt
 algos: [iris, bc_rnn, iris_no_q]
 seeds: [0, 1, 2]

@@ -102,6 +102,8 @@ class PolicyModule(L.LightningModule):
             if self.spec.image and LANDMARK_KEY not in obs:  # image_proprio's low-dim keys stay beside the landmarks
                 obs = {**obs, LANDMARK_KEY: self.encoder(obs[f"{self.spec.camera}_image"])}
             if RELATIVE_KEY in self.spec.keys and RELATIVE_KEY not in obs:  # derived, as in training (data/sequence.py)
+                if EEF_POS_KEY not in obs:
+                    raise KeyError(f"observation lacks '{EEF_POS_KEY}'; this policy observes {self.spec.keys}")
                 obs = {**obs, RELATIVE_KEY: landmarks_to_eef(obs[LANDMARK_KEY], obs[EEF_POS_KEY], self.spec.projection)}
             parts = []
             for key, width in zip(self.spec.keys, self.spec.dims):

@@ -38,12 +38,18 @@ def mode_keys(mode: str) -> list[str] | None:
             "image_relative": [LANDMARK_KEY, RELATIVE_KEY, *proprio]}.get(mode)
 
 
-def eef_projection(env_args: dict, camera: str) -> np.ndarray:
-    """The (3, 4) projection of `camera` in the task's scene (render/cameras.landmark_projection), for RELATIVE_KEY."""
+def eef_projection(env_args: dict, camera: str | None, where: str | os.PathLike) -> np.ndarray:
+    """The (3, 4) projection of `camera` in the task's scene (render/cameras.landmark_projection), for RELATIVE_KEY;
+    `where` (the data file) is named when there is no end effector or no known camera."""
     from iris_vision.render.cameras import landmark_projection, with_camera
 
     if envs.is_graph_reach(env_args):
-        raise ValueError("--obs image_relative needs a robot's end effector: it is for robosuite tasks, not Graph Reach")
+        raise DatasetError(where, "is a Graph Reach file: --obs image_relative needs a robot's end effector",
+                           "train with --obs image")
+    if camera is None:
+        raise DatasetError(where, "its landmarks' camera is unknown (no data.attrs['landmark_camera'] or render_spec), "
+                           "so --obs image_relative cannot place the gripper in their frame",
+                           "re-encode with scripts/encode_landmarks.py (it records the camera), or pass --landmark-ckpt")
     env = envs.make_env(env_args)
     try:
         xml = with_camera(env.model_xml(), env_args["env_name"], camera)
@@ -111,6 +117,9 @@ class ObsSpec:
             raise DatasetError(where, f"observation mode differs: checkpoint was trained with --obs {self.mode}, "
                                f"this run asks for --obs {other.mode}",
                                f"resume with --obs {self.mode}, or start a fresh run for --obs {other.mode}")
+        if self.projection is not None and other.projection is not None and not np.allclose(self.projection, other.projection):
+            raise DatasetError(where, "the camera's projection differs from the checkpoint's (two cameras' landmarks_to_eef)",
+                               "resume with data from the checkpoint's camera, or start a fresh run")
         if (self.keys, self.dims) == (other.keys, other.dims):
             return
         mine, theirs = dict(zip(self.keys, self.dims)), dict(zip(other.keys, other.dims))

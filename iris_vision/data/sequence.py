@@ -95,8 +95,9 @@ def _read_obs(g: h5py.Group, path, name: str, key: str, mode: str = "low_dim") -
     if "obs" not in g or key not in g["obs"]:
         if key == LANDMARK_KEY:
             fix = "encode the frames first (obs/landmarks) or pass --landmark-ckpt"
-        elif mode in ("image_proprio", "image_relative"):
-            fix = (f"--obs {mode} needs the robot's proprioception {mode_keys(mode)[1:]} beside the frames: render "
+        elif mode in IMAGE_MODES:  # an image mode reads only landmarks and the robot's proprioception from a file
+            proprio = [k for k in mode_keys(mode) if k not in (LANDMARK_KEY, RELATIVE_KEY)]
+            fix = (f"--obs {mode} needs the robot's proprioception {proprio} beside the frames: render "
                    "from a file that stores them (scripts/render_images.py keeps every obs key), or train with --obs image")
         else:
             fix = "choose keys the file has with --set data.obs_keys=[...]"
@@ -270,15 +271,11 @@ class SequenceDataModule(L.LightningDataModule):
             keys = list(cfg.obs_keys or default_obs_keys(env_args, stored_keys))
         projection = None
         if RELATIVE_KEY in keys:
-            try:
-                if camera is None:
-                    raise ValueError("the landmarks' camera is unknown (no data.attrs['landmark_camera'] or render_spec)")
-                projection = eef_projection(env_args, camera)
-            except ValueError as e:
-                raise DatasetError(cfg.path, str(e), "train with --obs image_proprio or image") from None
+            projection = eef_projection(env_args, camera, cfg.path)
         self.seq, dims, self.env_args = load_sequences(cfg.path, keys, cfg.filter_key, encoder, camera, cfg.obs_mode, projection)
-        self.spec = ObsSpec(cfg.obs_mode, keys, dims, camera, image_size, ckpt, sha, render,
-                            None if projection is None else projection.tolist())
+        self.spec = ObsSpec(cfg.obs_mode, keys, dims, camera=camera, image_size=image_size, landmark_ckpt=ckpt,
+                            landmark_sha256=sha, render_spec=render,
+                            projection=None if projection is None else projection.tolist())
         # A demo shorter than T is padded (robomimic's pad_seq_length), but with every demo shorter no
         # window holds T real steps: no goal T steps ahead, no T-step return, and yet training would run.
         longest = int(self.seq.lengths.max())

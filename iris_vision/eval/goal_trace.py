@@ -23,7 +23,7 @@ class GoalStep:
     object_distance: float  # m, end effector to the object
     proposed_cos: float  # mean over the candidates: cosine of (goal's eef - eef) with (object - eef)
     chosen_cos: float  # the same for the goal the policy holds
-    value_max: float  # the chosen goal's value (nan without a value)
+    value_held: float  # the held goal's value, the highest of the candidates' (nan without a value)
     value_mean: float  # mean over the candidates (nan without a value)
 
 
@@ -39,7 +39,8 @@ def trace_goals(policy, seed: int, steps: int, cfg: EvalConfig | None = None) ->
     if TRACE_KEY not in policy.spec.keys:
         raise EvaluationError(f"the policy does not observe {TRACE_KEY}, so its goals say nothing of where the gripper "
                               f"goes (it observes {policy.spec.keys}); trace a low_dim, image_proprio or image_relative policy")
-    observer = Observer(policy, cfg or EvalConfig())
+    cfg = cfg or EvalConfig()
+    observer = Observer(policy, cfg)
     eef_cols = policy.spec.columns(TRACE_KEY)
     env = make_env(policy.env_args, render=observer.render if observer.image else None)
     try:
@@ -50,8 +51,9 @@ def trace_goals(policy, seed: int, steps: int, cfg: EvalConfig | None = None) ->
         policy.reset()
         torch.manual_seed(seed)  # as the evaluator seeds a group by its first instance: a 1-env run repeats
         for t in range(steps):
-            batch, _ = observer.observe([env], [raw])
-            action = policy.select_action(batch)[0]
+            with torch.autocast("cpu", dtype=torch.bfloat16, enabled=cfg.precision == "bf16"):  # as rollout.py
+                batch, _ = observer.observe([env], [raw])
+                action = policy.select_action(batch)[0]
             if t % policy.cfg["horizon"] == 0:  # a new goal was proposed for this step
                 candidates, values = policy.last_proposal
                 goals = (candidates[0].float() * policy.obs_std + policy.obs_mean).cpu().numpy()
@@ -70,6 +72,6 @@ def format_trace(rows: list[GoalStep], seed: int) -> str:
     lines = [f"instance {seed}", "",
              "| step | eef to object (cm) | proposed goals toward it (mean cos) | held goal toward it (cos) | V held | V mean |",
              "|---|---|---|---|---|---|"]
-    lines += [f"| {r.step} | {100 * r.object_distance:.1f} | {r.proposed_cos:+.2f} | {r.chosen_cos:+.2f} | {r.value_max:.2f} | "
+    lines += [f"| {r.step} | {100 * r.object_distance:.1f} | {r.proposed_cos:+.2f} | {r.chosen_cos:+.2f} | {r.value_held:.2f} | "
               f"{r.value_mean:.2f} |" for r in rows]
     return "\n".join(lines)

@@ -59,7 +59,7 @@ def current_goal(policy) -> np.ndarray | None:
 
 class Observer:
     """Turns environment observations into the policy's input batch; renders and encodes for image
-    policies (both image modes), and passes the low-dim keys (all of a low_dim policy's, an
+    policies (every image mode), and passes the low-dim keys (all of a low_dim policy's, an
     image_proprio policy's proprioception) through from the step observation."""
 
     def __init__(self, policy, cfg: EvalConfig):

@@ -86,6 +86,9 @@ def landmark_projection(xml: str, camera: str) -> np.ndarray:
     cam = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, camera)
     if cam < 0:
         raise ValueError(f"camera {camera!r} is not in the model")
+    if model.cam_mode[cam] != mujoco.mjtCamLight.mjCAMLIGHT_FIXED or model.body_weldid[model.cam_bodyid[cam]] != 0:
+        raise ValueError(f"camera {camera!r} moves with the scene, so no one projection places the gripper in its frames; "
+                         "fix: render with a camera fixed in the world (frontview, frontview_framed)")
     rot, pos = data.cam_xmat[cam].reshape(3, 3), data.cam_xpos[cam]
     k = 1.0 / np.tan(np.radians(model.cam_fovy[cam]) / 2)  # _pinhole's focal over half the frame
     rows = np.stack([k * rot[:, 0], -k * rot[:, 1], -rot[:, 2]])  # camera frame: x right, y up, looking along -z
