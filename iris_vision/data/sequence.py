@@ -147,10 +147,11 @@ def load_sequences(
             raise DatasetError(path, f"filter key '{filter_key}' lists no demos", "choose another --filter-key",
                                key=f"mask/{filter_key}")
         obs_rows, acts, rews, dones, lengths, dims = [], [], [], [], [], None
+        # What each demo reads: the stored keys, and for a derived RELATIVE_KEY what it is computed from
+        read_keys = dict.fromkeys([k for k in spec_keys if k != RELATIVE_KEY]
+                                  + ([LANDMARK_KEY, EEF_POS_KEY] if RELATIVE_KEY in spec_keys else []))
         for name in names:
             g = f["data"][name]
-            read_keys = dict.fromkeys([k for k in spec_keys if k != RELATIVE_KEY]
-                                      + ([LANDMARK_KEY, EEF_POS_KEY] if RELATIVE_KEY in spec_keys else []))
             rows = {k: _encode_frames(g, path, name, camera, encoder) if (encoder is not None and k == LANDMARK_KEY)
                     else _read_obs(g, path, name, k, mode) for k in read_keys}
             if RELATIVE_KEY in spec_keys:
