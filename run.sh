@@ -1,12 +1,10 @@
 #!/usr/bin/env bash
 # The main job, from a fresh clone: set up, then the whole pipeline on a small Lift default:
-# collect -> render -> probe the landmark encoder -> encode -> train IRIS on landmarks relative to the
-# gripper + proprioception ->
+# collect -> render -> probe the landmark encoder -> encode -> train IRIS on landmarks + proprioception ->
 # evaluate with live rendering -> report. The recipe of docs/results.md's Table I rows, smaller (fewer
 # demos and steps). Outputs go to runs/quickstart/ (override: OUT=dir ./run.sh).
 # ENCODER=train pretrains the landmark encoder here (LANDMARK_STEPS steps, CAMERA) instead of using the
-# shipped one (results/landmarks/lift.ckpt, 2000 steps on 137 demos). OBS=image: landmarks only;
-# OBS=image_proprio: landmarks + proprioception.
+# shipped one (results/landmarks/lift.ckpt, 2000 steps on 137 demos). OBS=image: landmarks only.
 # Rerun after an interruption: every step resumes or skips what is done.
 set -euo pipefail
 cd "$(dirname "$0")"
@@ -16,7 +14,7 @@ DEMOS=${DEMOS:-60}
 ENCODER=${ENCODER:-results/landmarks/lift.ckpt}
 LANDMARK_STEPS=${LANDMARK_STEPS:-300}
 CAMERA=${CAMERA:-frontview_framed}   # with ENCODER=train; a given encoder renders its own camera
-OBS=${OBS:-image_relative}
+OBS=${OBS:-image_proprio}
 mkdir -p "$OUT"
 PY=.venv/bin/python
 [ -f "$OUT/demos.hdf5" ] || $PY scripts/collect_demos.py --task lift --num-demos "$DEMOS" --out "$OUT/demos.hdf5"

@@ -1,10 +1,9 @@
-# The README's main command (./run.sh): IRIS from landmarks relative to the gripper + proprioception
-# (image_relative, the Lift row of Table I that meets its goal) on a small Lift set, one
+# The README's main command (./run.sh): IRIS from landmarks + proprioception on a small Lift set, one
 # seed, on a 2-core CPU: lift_small's networks and recipe (docs/results.md, Table I), fewer demos and steps.
 # run.sh fills in dataset, landmark_ckpt and obs (--set dataset=... --set landmark_ckpt=... --set obs=...).
 name: quickstart
 dataset: runs/quickstart/encoded.hdf5
-obs: image_relative
+obs: image_proprio
 landmark_ckpt: results/landmarks/lift.ckpt
 algos: [iris]
 seeds: [0]
