@@ -4,7 +4,8 @@
 # evaluate with live rendering -> report. The recipe of docs/results.md's Table I rows, smaller (fewer
 # demos and steps). Outputs go to runs/quickstart/ (override: OUT=dir ./run.sh).
 # ENCODER=train pretrains the landmark encoder here (LANDMARK_STEPS steps, CAMERA) instead of using the
-# shipped one (results/landmarks/lift.ckpt, 2000 steps on 137 demos). OBS=image: landmarks only.
+# shipped one (results/landmarks/lift.ckpt, 2000 steps on 137 demos). OBS=image: landmarks only;
+# OBS=image_relative: also each landmark's offset from the gripper (Table I's best Lift row, not the quickstart's).
 # Rerun after an interruption: every step resumes or skips what is done.
 set -euo pipefail
 cd "$(dirname "$0")"

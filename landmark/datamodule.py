@@ -70,7 +70,8 @@ class LandmarkDataModule(L.LightningDataModule):
         # Training batches drop the last partial one: with fewer frames than a batch there is no
         # batch at all, and the run would "finish" with the untrained encoder.
         if len(self.train.images) < h.batch_size:
-            raise DatasetError(h.dataset, f"the training split ({h.train_key or 'train'}: {len(self.train.names)} demos) has "
+            split = f"mask/{h.train_key}" if h.train_key else "the training split"  # null: mask/train or every tenth held out
+            raise DatasetError(h.dataset, f"{split} ({len(self.train.names)} demos) has "
                                f"{len(self.train.images)} frames, fewer than one batch of {h.batch_size}",
                                f"add demos, or lower data.batch_size to at most {len(self.train.images)}")
 

@@ -127,7 +127,7 @@ def test_too_little_data_is_refused_rather_than_trained_on(lines, tmp_path, caps
     out = tmp_path / "landmarks"
     argv = ["--dataset", str(few), "--out", str(out), "--quiet", *flags([*LANDMARK_TINY, "data.batch_size=32"])]
     line = refused(pretrain_landmarks.main, argv, capsys, [few], out / "landmarks.ckpt")
-    assert "the training split (train: 2 demos) has 22 frames, fewer than one batch of 32" in line
+    assert "the training split (2 demos) has 22 frames, fewer than one batch of 32" in line
 
 
 # --- NaN and inf -------------------------------------------------------------------------------------

@@ -12,10 +12,9 @@ import torch
 
 from iris_common.files import atomic_output, check_new_output, output_lock
 from iris_vision.data.checks import check_frames_upright
+from iris_vision.data.observations import LANDMARK_KEY
 from iris_vision.data.robomimic_hdf5 import DatasetError, check_readable, demo_names, open_dataset, read
 from landmark.progress import progress_bar
-
-LANDMARK_KEY = "landmarks"
 
 
 def encode_dataset(encoder: torch.nn.Module, src: str | os.PathLike, out: str | os.PathLike, progress: bool = True) -> int:
