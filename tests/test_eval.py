@@ -457,7 +457,8 @@ def test_report_on_a_synthetic_run_directory(tmp_path):
             "scored by a training-time evaluation on 2 episodes (seeds 5000–5001). Test: 4 fixed instances (seeds 1000–1003), "
             "horizon 400 steps") in report
     assert "Tested checkpoints (gradient step per seed): iris: 20, 10 (seeds 0, 1); bc: 20 (seed 0)." in report
-    for png in ("learning_curves.png", "graph_reach_paths.png"):
+    assert "![dataset size](dataset_size.png)" in report
+    for png in ("learning_curves.png", "graph_reach_paths.png", "dataset_size.png"):
         assert (root / png).stat().st_size > 10_000
     assert make_report.main([str(tmp_path / "nothing")]) == 2
 

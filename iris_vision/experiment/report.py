@@ -1,4 +1,4 @@
-"""An experiment's report: Table I (mean +- std over seeds), the dataset-size study, learning curves
+"""An experiment's report: Table I (mean +- std over seeds), the dataset-size study (table and plot), learning curves
 and, for Graph Reach, rollout paths over the demonstrations (the paper's Fig. 4).
 
 Reads the run directory `scripts/run_experiment.py` writes:
@@ -108,6 +108,48 @@ def subset_table(runs: list[Run], subsets: list[str], algos: list[str]) -> list[
                  for s in subsets]
         lines.append(f"| {algo} | " + " | ".join(cells) + " |")
     return lines
+
+
+def demo_counts(dataset: str | os.PathLike | None, subsets: list[str]) -> dict[str, int]:
+    """Demos per subset (its filter key; "all": every demo) of the dataset, for the plot's labels; {} without it."""
+    from iris_vision.data.robomimic_hdf5 import demo_names, read_masks
+
+    if not dataset or not Path(dataset).exists():
+        return {}
+    with h5py.File(dataset, "r") as f:
+        masks = read_masks(f)
+        return {s: len(demo_names(f) if s == "all" else masks[s]) for s in subsets if s == "all" or s in masks}
+
+
+def dataset_size_plot(runs: list[Run], subsets: list[str], algos: list[str], counts: dict[str, int], out: Path) -> bool:
+    """Success % per subset (smallest first), mean +- std over seeds and each seed as a dot: the paper's Fig. 5."""
+    order = sorted(subsets, key=lambda s: counts.get(s, float("inf")))
+    fig, ax = plt.subplots(figsize=(6, 3.6), dpi=120)
+    drawn = False
+    for i, algo in enumerate(algos):
+        colour = plt.cm.tab10(i % 10)
+        xs, means, stds = [], [], []
+        for x, s in enumerate(order):
+            rates = [r.final["success_rate"] for r in runs if r.subset == s and r.algo == algo and r.final]
+            if rates:
+                ax.scatter([x + 0.06 * (i - (len(algos) - 1) / 2)] * len(rates), rates, color=colour, s=9, alpha=0.5)
+                xs.append(x)
+                means.append(np.mean(rates))
+                stds.append(np.std(rates))
+        if xs:
+            ax.errorbar(xs, means, yerr=stds, color=colour, lw=1.8, marker="o", ms=4, capsize=3, label=algo)
+            drawn = True
+    if drawn:
+        ax.set_xticks(range(len(order)), [SUBSET_NAMES.get(s, s) + (f"\n({counts[s]} demos)" if s in counts else "")
+                                          for s in order])
+        ax.set_ylabel("success % (test, mean ± std over seeds)")
+        ax.set_ylim(-3, 103)
+        ax.legend(fontsize=7)
+        ax.set_title("dataset size")
+        fig.tight_layout()
+        fig.savefig(out)
+    plt.close(fig)
+    return drawn
 
 
 def learning_curves(runs: list[Run], subset: str, algos: list[str], out: Path) -> bool:
@@ -248,6 +290,8 @@ def make_report(run_dir: str | os.PathLike) -> Path:
         lines += ["", f"Tested checkpoints (gradient step per seed): {steps}."]
     if len(subsets) > 1:
         lines += ["", "## Dataset size (success %)", "", *subset_table(runs, subsets, algos)]
+        if dataset_size_plot(runs, subsets, algos, demo_counts(dataset, subsets), run_dir / "dataset_size.png"):
+            lines += ["", "![dataset size](dataset_size.png)"]
     if learning_curves(runs, main, algos, run_dir / "learning_curves.png"):
         lines += ["", "## Learning curves", "", "![learning curves](learning_curves.png)"]
     if is_gr and graph_reach_paths(runs, dataset, main, algos, run_dir / "graph_reach_paths.png"):
