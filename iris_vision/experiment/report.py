@@ -101,8 +101,12 @@ def table_one(runs: list[Run], subset: str, algos: list[str]) -> list[str]:
     return lines
 
 
-def subset_table(runs: list[Run], subsets: list[str], algos: list[str]) -> list[str]:
-    lines = ["| model | " + " | ".join(SUBSET_NAMES.get(s, s) for s in subsets) + " |", "|---" * (len(subsets) + 1) + "|"]
+def subset_label(subset: str, counts: dict[str, int], sep: str = " ") -> str:
+    return SUBSET_NAMES.get(subset, subset) + (f"{sep}({counts[subset]} demos)" if subset in counts else "")
+
+
+def subset_table(runs: list[Run], subsets: list[str], algos: list[str], counts: dict[str, int]) -> list[str]:
+    lines = ["| model | " + " | ".join(subset_label(s, counts) for s in subsets) + " |", "|---" * (len(subsets) + 1) + "|"]
     for algo in algos:
         cells = [_mean_std([r.final["success_rate"] for r in runs if r.subset == s and r.algo == algo and r.final])
                  for s in subsets]
@@ -140,8 +144,7 @@ def dataset_size_plot(runs: list[Run], subsets: list[str], algos: list[str], cou
             ax.errorbar(xs, means, yerr=stds, color=colour, lw=1.8, marker="o", ms=4, capsize=3, label=algo)
             drawn = True
     if drawn:
-        ax.set_xticks(range(len(order)), [SUBSET_NAMES.get(s, s) + (f"\n({counts[s]} demos)" if s in counts else "")
-                                          for s in order])
+        ax.set_xticks(range(len(order)), [subset_label(s, counts, "\n") for s in order])
         ax.set_ylabel("success % (test, mean ± std over seeds)")
         ax.set_ylim(-3, 103)
         ax.legend(fontsize=7)
@@ -289,8 +292,9 @@ def make_report(run_dir: str | os.PathLike) -> Path:
     if steps:
         lines += ["", f"Tested checkpoints (gradient step per seed): {steps}."]
     if len(subsets) > 1:
-        lines += ["", "## Dataset size (success %)", "", *subset_table(runs, subsets, algos)]
-        if dataset_size_plot(runs, subsets, algos, demo_counts(dataset, subsets), run_dir / "dataset_size.png"):
+        counts = demo_counts(dataset, subsets)
+        lines += ["", "## Dataset size (success %)", "", *subset_table(runs, subsets, algos, counts)]
+        if dataset_size_plot(runs, subsets, algos, counts, run_dir / "dataset_size.png"):
             lines += ["", "![dataset size](dataset_size.png)"]
     if learning_curves(runs, main, algos, run_dir / "learning_curves.png"):
         lines += ["", "## Learning curves", "", "![learning curves](learning_curves.png)"]
