@@ -38,25 +38,16 @@ def test_shipped_encoder_reads_live_frames_of_its_camera(task):
     assert np.abs(codes[1] - codes[0]).max() > 2 / 128  # some landmark moved by more than a pixel
 
 
-def test_shipped_lift_policy_lifts_the_cube_from_live_frames():
-    # Test instance 1000 (docs/results.md, Table I): 84 steps in this setting; 150 leaves room, 500 is the protocol's
-    cfg = EvalConfig(episodes=1, seed=1000, horizon=150, workers=0, num_envs=1, obs="image_proprio", progress=False)
-    ev = evaluate(str(POLICY), cfg)
-    assert ev.episodes[0].error is None and ev.episodes[0].success
-
-
-def test_shipped_lift_relative_policy_lifts_the_cube_from_live_frames():
-    # Test instance 1000 (docs/results.md, Table I): 171 steps in this setting (90 in the table's groups of 5,
-    # whose goal samples differ); 300 leaves room, 500 is the protocol's
-    cfg = EvalConfig(episodes=1, seed=1000, horizon=300, workers=0, num_envs=1, obs="image_relative", progress=False)
-    ev = evaluate(str(RELATIVE_POLICY), cfg)
-    assert ev.episodes[0].error is None and ev.episodes[0].success
-
-
-def test_shipped_can_state_policy_puts_the_can_in_its_bin():
-    # Test instance 1000 (docs/results.md, Table I: Can): 192 steps in this setting, 199 in the table's groups of 25
-    cfg = EvalConfig(episodes=1, seed=1000, horizon=400, workers=0, num_envs=1, obs="low_dim", progress=False)
-    ev = evaluate(str(CAN_STATE_POLICY), cfg)
+# Test instance 1000 (docs/results.md, Table I), each policy's steps to success in this setting (one env,
+# workers=0; the table's groups differ in goal samples), and a horizon that leaves room (the protocol's: 500 / 700):
+# Lift image_proprio 84 steps; Lift image_relative 171 (90 in the table's groups of 5); Can state 192 (199 in groups of 25).
+@pytest.mark.parametrize(("policy", "obs", "horizon"), [(POLICY, "image_proprio", 150), (RELATIVE_POLICY, "image_relative", 300),
+                                                        (CAN_STATE_POLICY, "low_dim", 400)],
+                         ids=["lift_image_proprio", "lift_image_relative", "can_low_dim"])
+def test_shipped_policy_solves_test_instance_1000(policy, obs, horizon):
+    """The Lift policies lift the cube from live-rendered frames; the Can state policy puts the can in its bin."""
+    cfg = EvalConfig(episodes=1, seed=1000, horizon=horizon, workers=0, num_envs=1, obs=obs, progress=False)
+    ev = evaluate(str(policy), cfg)
     assert ev.episodes[0].error is None and ev.episodes[0].success
 
 

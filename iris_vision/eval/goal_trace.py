@@ -15,6 +15,7 @@ from iris_vision.envs.robosuite_tasks import TRACE_KEY
 from iris_vision.eval.config import EvalConfig, EvaluationError
 from iris_vision.eval.landmark_probe import OBJECT_KEYS
 from iris_vision.eval.observer import Observer
+from iris_vision.eval.rollout import precision_autocast
 
 
 @dataclass
@@ -51,7 +52,7 @@ def trace_goals(policy, seed: int, steps: int, cfg: EvalConfig | None = None) ->
         policy.reset()
         torch.manual_seed(seed)  # as the evaluator seeds a group by its first instance: a 1-env run repeats
         for t in range(steps):
-            with torch.autocast("cpu", dtype=torch.bfloat16, enabled=cfg.precision == "bf16"):  # as rollout.py
+            with precision_autocast(cfg.precision):
                 batch, _ = observer.observe([env], [raw])
                 action = policy.select_action(batch)[0]
             if t % policy.cfg["horizon"] == 0:  # a new goal was proposed for this step

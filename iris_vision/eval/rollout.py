@@ -11,7 +11,6 @@ What the policy observes, and how it is built from live frames: eval/observer.py
 
 from __future__ import annotations
 
-import functools
 import time
 import traceback
 from collections.abc import Callable
@@ -100,6 +99,12 @@ class GroupResult:
     traceback: str | None = None
 
 
+
+def precision_autocast(precision: str) -> torch.autocast:
+    """The context the encoder and the policy run in during a rollout: bf16 autocast for "bf16", else a no-op."""
+    return torch.autocast("cpu", dtype=torch.bfloat16, enabled=precision == "bf16")
+
+
 def run_group(policy, observer: Observer, envs: list, items: list[tuple[int, int]], settings: RolloutSettings,
               on_steps: Callable[[int], None] | None = None) -> GroupResult:
     """Run episodes `items` [(index, seed), ...] in lockstep, one per environment.
@@ -108,7 +113,6 @@ def run_group(policy, observer: Observer, envs: list, items: list[tuple[int, int
     keeps its last observation in the batch (the policy's batch shape stays fixed) but is not stepped."""
     horizon, trace_key = settings.horizon, settings.trace_key
     n = len(items)
-    autocast = functools.partial(torch.autocast, "cpu", dtype=torch.bfloat16, enabled=settings.precision == "bf16")
     start = time.perf_counter()
     clock = PhaseClock()
     raw = [env.reset(seed=seed) for env, (_, seed) in zip(envs, items)]
@@ -136,7 +140,7 @@ def run_group(policy, observer: Observer, envs: list, items: list[tuple[int, int
         frames = observer.frames(live)
         clock.lap("render")
         clock.move(sum(env.read_back_s for env in live) - read_back, "render", "read-back")
-        with autocast():  # bf16 convolutions encode ~2x faster, the landmarks within 0.2 px of fp32's
+        with precision_autocast(settings.precision):  # bf16 convolutions encode ~2x faster, the landmarks within 0.2 px of fp32's
             obs = observer.assemble([raw[i] for i in rows], frames)
         clock.lap("encode")
         for k, v in obs.items():
@@ -144,7 +148,7 @@ def run_group(policy, observer: Observer, envs: list, items: list[tuple[int, int
                 batch[k] = np.zeros((n, *v.shape[1:]), v.dtype)
             batch[k][rows] = v
         clock.lap("bookkeeping")
-        with autocast():
+        with precision_autocast(settings.precision):
             actions = policy.select_action(batch)
         clock.lap("policy")
         if recs:  # the held goal is drawn in the videos only
