@@ -210,7 +210,7 @@ def test_probe_scores_landmarks_beside_both_baselines(trained, rendered_lift_fil
     table = out.read_text()
     assert table in capsys.readouterr().out + "\n"
     for word in ("landmarks R²", "untrained R²", "pca32 R²", "| eef |", "| object |", "| object_at_rest |", "| gripper |",
-                 "jitter"):
+                 "jitter", "following"):
         assert word in table
 
 
@@ -227,6 +227,23 @@ def test_object_at_rest_is_each_demos_prefix_before_the_object_moves(rendered_li
         assert k >= 1 and rest[:k].all() and not rest[k:].any()  # a prefix, never empty
         assert (np.linalg.norm(pos[:k] - pos[0], axis=1) < REST_TOLERANCE).all()
         assert k == n or np.linalg.norm(pos[k] - pos[0]) >= REST_TOLERANCE  # it ends where the object has moved
+
+
+@pytest.mark.parametrize("follows", [True, False])
+def test_following_scores_the_landmark_of_the_resting_object_once_it_is_carried(follows):
+    from iris_vision.eval.landmark_probe import following
+    from landmark.frames import Frames
+
+    frames = Frames(images=np.zeros((6, 8, 8, 3), np.uint8), demo=np.zeros(6, int), start=np.array([0]), names=["demo_0"])
+    objects = np.array([[0.0, 0.0, 0.0]] * 3 + [[0.5, 0.0, 0.0], [0.5, 0.25, 0.0], [0.5, 0.5, 0.0]])  # carried from step 3
+    at_rest = np.arange(6) < 3
+    projection = np.array([[1.0, 0, 0, 0], [0, 1.0, 0, 0], [0, 0, 0, 1.0]])  # normalised image (x, y) = world (x, y)
+    on_object = objects[:, :2] if follows else np.zeros((6, 2))  # landmark 0: on the can, or left on its start spot
+    codes = np.concatenate([on_object, np.full((6, 2), 0.9)], 1)  # landmark 1: far away throughout
+    fo = following(codes, objects, at_rest, frames, projection)
+    assert fo.landmark == 0 and fo.at_rest_px == 0 and fo.carried_frames == 3
+    # px = normalised distance x size / 2; left behind: median of 0.5, 0.56, 0.71 -> 0.56 x 4
+    assert fo.carried_px == pytest.approx(0.0 if follows else np.hypot(0.5, 0.25) * 4)
 
 
 def test_transport_pastes_target_features_at_target_landmarks_and_erases_source_ones():

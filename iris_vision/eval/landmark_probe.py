@@ -8,6 +8,10 @@ baselines on the same split: PCA-32 of pixels and the same architecture untraine
 frames alone: what a policy must read to reach for the object. Over all frames the carried
 object's position is the gripper's, which the arm's landmarks give, and that hides how well the
 resting object is placed.
+
+`following` asks whether a landmark stays on the object once it is carried: the landmark nearest the
+resting object, and its distance to the object's image position at rest and while carried. A
+landmark left on the object's start spot makes "carrying it" and "not yet holding it" look alike.
 """
 
 from __future__ import annotations
@@ -20,13 +24,15 @@ import h5py
 import numpy as np
 import torch
 
-from iris_vision.data.robomimic_hdf5 import read
+from iris_vision.data.observations import eef_projection, landmarks_to_eef
+from iris_vision.data.robomimic_hdf5 import read, read_env_args
 from landmark import LandmarkEncoder
-from landmark.frames import load_frames, split_demos
+from landmark.frames import Frames, load_frames, split_demos
 from landmark.probe import PixelPCA, fit_probe, jitter_ratio, mean_error, r2, ridge_predict
 
 OBJECT_KEYS = ("cube_pos", "Can_pos")
 REST_TOLERANCE = 0.005  # m: an object this close to where its demo started has not been moved yet
+CARRIED = 0.03  # m: an object this far from where its demo started is being carried
 
 
 def probe_targets(path: str | os.PathLike, demos: list[str]) -> dict[str, np.ndarray]:
@@ -58,6 +64,35 @@ class ProbeResult:
     axes: dict[str, dict[str, list[float]]] = field(default_factory=dict)
     jitter: dict[str, float] = field(default_factory=dict)
     seconds: dict[str, float] = field(default_factory=dict)
+    following: dict[str, Following] = field(default_factory=dict)
+
+
+@dataclass
+class Following:
+    """The landmark nearest the resting object and its median distance (px) to the object's image position,
+    at rest and while carried; and the nearest landmark of any number while carried (the arm's, mostly).
+    The carried distances are NaN when no held-out frame has the object carried."""
+
+    landmark: int
+    at_rest_px: float
+    carried_px: float
+    nearest_carried_px: float
+    carried_frames: int
+
+
+def following(codes: np.ndarray, objects: np.ndarray, at_rest: np.ndarray, frames: Frames,
+              projection: np.ndarray) -> Following:
+    """`codes` (N, 2K) of `frames`, `objects` (N, 3) the object's position (m), `at_rest` (N,) the frames before it
+    first moves (probe_targets), `projection` the camera's (3, 4) (observations.eef_projection)."""
+    size = frames.images.shape[1]
+    offsets = landmarks_to_eef(codes, objects, projection).reshape(len(codes), -1, 2)  # landmark - object, normalised
+    distance = np.linalg.norm(offsets, axis=-1) * size / 2  # (N, K) px
+    carried = np.linalg.norm(objects - objects[frames.start[frames.demo]], axis=1) > CARRIED
+    k = int(np.median(distance[at_rest], axis=0).argmin())
+    if not carried.any():
+        return Following(k, float(np.median(distance[at_rest, k])), float("nan"), float("nan"), 0)
+    return Following(k, float(np.median(distance[at_rest, k])), float(np.median(distance[carried, k])),
+                     float(np.median(distance[carried].min(1))), int(carried.sum()))
 
 
 def probe(encoder: LandmarkEncoder, path: str | os.PathLike, train_key: str | None = None, valid_key: str | None = None,
@@ -74,6 +109,8 @@ def probe(encoder: LandmarkEncoder, path: str | os.PathLike, train_key: str | No
     untrained = LandmarkEncoder(encoder.cfg, encoder.camera).to(next(encoder.parameters()).device)
     methods = {"landmarks": lambda fr: encoder(fr.images).cpu().numpy(),
                "untrained": lambda fr: untrained(fr.images).cpu().numpy()}
+    with h5py.File(path, "r") as f:
+        projection = eef_projection(read_env_args(f), encoder.camera, path)
     result = ProbeResult()
     start = time.perf_counter()
     pca = PixelPCA(train.images)
@@ -89,8 +126,9 @@ def probe(encoder: LandmarkEncoder, path: str | os.PathLike, train_key: str | No
             truth, pred = y_valid[key][in_valid], ridge_predict(model, x_valid[in_valid])
             result.scores[name][target] = (r2(truth, pred), 100 * mean_error(truth, pred))
             result.axes[name][target] = (100 * np.abs(truth - pred).mean(0)).tolist()
-        if name != "pca32":  # jitter of a coordinate, not of PCA coefficients
+        if name != "pca32":  # jitter and following of coordinates, not of PCA coefficients
             result.jitter[name] = jitter_ratio(x_valid, valid.start)
+            result.following[name] = following(x_valid, y_valid["object"], rest_valid, valid, projection)
     return result
 
 
@@ -109,4 +147,9 @@ def format_probe(result: ProbeResult) -> str:
     lines.append("")
     lines.append("jitter (mean |2nd difference| / mean |1st difference| per landmark, held-out demos): "
                  + ", ".join(f"{m} {v:.2f}" for m, v in result.jitter.items()))
+    lines.append("")
+    for m, fo in result.following.items():
+        lines.append(f"{m}: following (median px): landmark {fo.landmark}, nearest the resting object, {fo.at_rest_px:.1f} "
+                     f"from it at rest and {fo.carried_px:.1f} while carried; nearest landmark while carried "
+                     f"{fo.nearest_carried_px:.1f} ({fo.carried_frames} frames)")
     return "\n".join(lines)
