@@ -37,7 +37,6 @@ class ModelConfig:
     gaussian_std: float = 0.05  # of the part maps, normalised units (2 = image width)
     transport: bool = False  # Transporter-style feature transport (module docstring)
     transport_std: float = 0.1  # of the transport windows, normalised units (Can ships 0.05: measured better)
-    paste_std: float | None = None  # of the target's windows alone, where its features are pasted; None: transport_std
 
 
 def conv(cin: int, cout: int, stride: int = 1) -> nn.Sequential:
@@ -113,9 +112,6 @@ class LandmarkAutoencoder(nn.Module):
                     source_landmarks: torch.Tensor) -> torch.Tensor:
         """Source features with both frames' landmark windows erased, target features in the target's windows."""
         size, std = target_features.shape[-1], self.cfg.transport_std
-        # Target windows smaller than the source's: what moved must be covered by more landmarks of its own, so the
-        # arm's landmarks cannot also draw the object it carries (docs/results.md, Landmarks)
-        paste_std = std if self.cfg.paste_std is None else self.cfg.paste_std
-        target_window = gaussian_maps(landmarks, size, paste_std).amax(1, keepdim=True).to(target_features.dtype)
+        target_window = gaussian_maps(landmarks, size, std).amax(1, keepdim=True).to(target_features.dtype)
         source_window = gaussian_maps(source_landmarks, size, std).amax(1, keepdim=True).to(target_features.dtype)
         return (1 - source_window) * (1 - target_window) * source_features + target_window * target_features

@@ -15,7 +15,6 @@ model:
   gaussian_std: 0.05
   transport: false        # Transporter-style feature transport (landmark/model.py): draw what moves only at landmarks
   transport_std: 0.1      # of its windows, normalised units (2 = image width)
-  paste_std: null         # of the target's windows alone (where its features are pasted); null: transport_std
 loss:
   background_floor: 0.1   # weight of static pixels relative to a pixel that changed fully
   scales: 3               # L1 at full, half and quarter resolution
