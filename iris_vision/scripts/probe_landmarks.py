@@ -7,7 +7,8 @@ Ridge regression from the codes to robot0_eef_pos, the object position (cube_pos
 gripper opening, fitted on the training demos (mask/train) and scored on held-out demos
 (mask/valid; every tenth demo when the file lacks them): R² and mean error in cm, beside PCA-32 of
 pixels and the untrained architecture on the same split; plus landmark jitter between consecutive
-frames relative to their motion.
+frames relative to their motion, and following: how far the landmark of the resting object is from it
+once the object is carried (px).
 Writes the table to --out (default: probe.md beside the checkpoint), which must not exist yet.
 """
 
