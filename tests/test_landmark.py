@@ -234,16 +234,25 @@ def test_following_scores_the_landmark_of_the_resting_object_once_it_is_carried(
     from iris_vision.eval.landmark_probe import following
     from landmark.frames import Frames
 
-    frames = Frames(images=np.zeros((6, 8, 8, 3), np.uint8), demo=np.zeros(6, int), start=np.array([0]), names=["demo_0"])
-    objects = np.array([[0.0, 0.0, 0.0]] * 3 + [[0.5, 0.0, 0.0], [0.5, 0.25, 0.0], [0.5, 0.5, 0.0]])  # carried from step 3
-    at_rest = np.arange(6) < 3
+    # two demos of 6 frames, the object starting at (0, 0) and at (-0.5, 0), carried from their 4th frame
+    frames = Frames(images=np.zeros((12, 8, 8, 3), np.uint8), demo=np.repeat([0, 1], 6), start=np.array([0, 6]),
+                    names=["demo_0", "demo_1"])
+    path = np.array([[0.0, 0.0]] * 3 + [[0.5, 0.0], [0.5, 0.25], [0.5, 0.5]])  # each demo's motion from its start
+    objects = np.concatenate([np.c_[path, np.zeros(6)], np.c_[path + [-0.5, 0.0], np.zeros(6)]])
+    at_rest = np.tile(np.arange(6) < 3, 2)
     projection = np.array([[1.0, 0, 0, 0], [0, 1.0, 0, 0], [0, 0, 0, 1.0]])  # normalised image (x, y) = world (x, y)
-    on_object = objects[:, :2] if follows else np.zeros((6, 2))  # landmark 0: on the can, or left on its start spot
-    codes = np.concatenate([on_object, np.full((6, 2), 0.9)], 1)  # landmark 1: far away throughout
+    start_spot = objects[frames.start[frames.demo], :2]
+    on_object = objects[:, :2] if follows else start_spot  # landmark 0: on the object, or left on its start spot
+    arm = objects[:, :2] + [0.0, 0.25]  # landmark 1: 0.25 away when carried (the gripper's), and at rest too
+    codes = np.concatenate([on_object, arm], 1)
     fo = following(codes, objects, at_rest, frames, projection)
-    assert fo.landmark == 0 and fo.at_rest_px == 0 and fo.carried_frames == 3
-    # px = normalised distance x size / 2; left behind: median of 0.5, 0.56, 0.71 -> 0.56 x 4
+    assert fo.landmark == 0 and fo.at_rest_px == 0 and fo.carried_frames == 6
+    # px = normalised distance x size / 2; left behind, per demo: 0.5, 0.56, 0.71 -> median 0.56 x 4
     assert fo.carried_px == pytest.approx(0.0 if follows else np.hypot(0.5, 0.25) * 4)
+    assert fo.nearest_carried_px == pytest.approx(0.0 if follows else 0.25 * 4)
+    resting = following(codes[at_rest], objects[at_rest], at_rest[at_rest],
+                        Frames(frames.images[at_rest], np.repeat([0, 1], 3), np.array([0, 3]), frames.names), projection)
+    assert resting.carried_frames == 0 and np.isnan(resting.carried_px) and np.isnan(resting.nearest_carried_px)
 
 
 def test_transport_pastes_target_features_at_target_landmarks_and_erases_source_ones():

@@ -58,7 +58,7 @@ def probe_targets(path: str | os.PathLike, demos: list[str]) -> dict[str, np.nda
 @dataclass
 class ProbeResult:
     """Per method: {target: (R², mean error in cm)}, mean |error| per axis (cm), its jitter ratio on
-    held-out demos, and seconds taken."""
+    held-out demos, seconds taken, and (coordinates only, a camera fixed in the world) its following."""
 
     scores: dict[str, dict[str, tuple[float, float]]] = field(default_factory=dict)
     axes: dict[str, dict[str, list[float]]] = field(default_factory=dict)
@@ -109,8 +109,11 @@ def probe(encoder: LandmarkEncoder, path: str | os.PathLike, train_key: str | No
     untrained = LandmarkEncoder(encoder.cfg, encoder.camera).to(next(encoder.parameters()).device)
     methods = {"landmarks": lambda fr: encoder(fr.images).cpu().numpy(),
                "untrained": lambda fr: untrained(fr.images).cpu().numpy()}
-    with h5py.File(path, "r") as f:
-        projection = eef_projection(read_env_args(f), encoder.camera, path)
+    try:
+        with h5py.File(path, "r") as f:
+            projection = eef_projection(read_env_args(f), encoder.camera, path)
+    except ValueError:  # a camera that moves with the arm: no one projection places the object, so no following
+        projection = None
     result = ProbeResult()
     start = time.perf_counter()
     pca = PixelPCA(train.images)
@@ -128,12 +131,14 @@ def probe(encoder: LandmarkEncoder, path: str | os.PathLike, train_key: str | No
             result.axes[name][target] = (100 * np.abs(truth - pred).mean(0)).tolist()
         if name != "pca32":  # jitter and following of coordinates, not of PCA coefficients
             result.jitter[name] = jitter_ratio(x_valid, valid.start)
-            result.following[name] = following(x_valid, y_valid["object"], rest_valid, valid, projection)
+            if projection is not None:
+                result.following[name] = following(x_valid, y_valid["object"], rest_valid, valid, projection)
     return result
 
 
 def format_probe(result: ProbeResult) -> str:
-    """Markdown table: one row per target, R² and mean error (cm) per method."""
+    """Markdown table: one row per target, R² and mean error (cm) per method; then the error per axis, the
+    jitter and the following of each method, a line each."""
     methods = list(result.scores)
     lines = ["| target | " + " | ".join(f"{m} R² | {m} err cm" for m in methods) + " |",
              "|---|" + "---|---|" * len(methods)]
