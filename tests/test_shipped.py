@@ -1,6 +1,7 @@
 """What results/ ships: the landmark encoders load weights-only and read live frames of their camera; the
 policies are small and carry their encoder; the Lift policies act in the simulator from live-rendered frames
-and lift the cube; the Can state policy puts the can in its bin; the Can image policy acts from live frames."""
+and lift the cube; the Can state policy puts the can in its bin; the two image policies that fail most
+instances (Can from landmarks, Lift from landmarks alone) act from live frames."""
 
 import numpy as np
 import pytest
