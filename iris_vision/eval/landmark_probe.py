@@ -88,10 +88,11 @@ def following(codes: np.ndarray, objects: np.ndarray, at_rest: np.ndarray, frame
     offsets = landmarks_to_eef(codes, objects, projection).reshape(len(codes), -1, 2)  # landmark - object, normalised
     distance = np.linalg.norm(offsets, axis=-1) * size / 2  # (N, K) px
     carried = np.linalg.norm(objects - objects[frames.start[frames.demo]], axis=1) > CARRIED
-    k = int(np.median(distance[at_rest], axis=0).argmin())
+    at_rest_median = np.median(distance[at_rest], axis=0)
+    k = int(at_rest_median.argmin())
     if not carried.any():
-        return Following(k, float(np.median(distance[at_rest, k])), float("nan"), float("nan"), 0)
-    return Following(k, float(np.median(distance[at_rest, k])), float(np.median(distance[carried, k])),
+        return Following(k, float(at_rest_median[k]), float("nan"), float("nan"), 0)
+    return Following(k, float(at_rest_median[k]), float(np.median(distance[carried, k])),
                      float(np.median(distance[carried].min(1))), int(carried.sum()))
 
 
