@@ -16,6 +16,12 @@ features (of the colour-jittered copy the pose encoder sees, from the same pass)
 target's windows. What differs between the frames can then be drawn only where a landmark sits,
 so landmarks are pulled onto what moves (on Can's wide frame the plain model parks them on the
 static robot base, docs/results.md).
+
+With `paste: parts` the target's windows get no features of the target at all: each landmark
+carries one appearance vector, pooled from the source frame under its window there, and the
+decoder sees it at the landmark's place in the target (Dundar et al.'s part appearance). An arm
+landmark can then no longer draw the can it carries from the target's own pixels: drawing the can
+anywhere takes the landmark that looked like the can in the source.
 """
 
 from __future__ import annotations
@@ -37,6 +43,11 @@ class ModelConfig:
     gaussian_std: float = 0.05  # of the part maps, normalised units (2 = image width)
     transport: bool = False  # Transporter-style feature transport (module docstring)
     transport_std: float = 0.1  # of the transport windows, normalised units (Can ships 0.05: measured better)
+    paste: str = "target"  # what transport draws in the target's windows: "target" features, or the source's "parts"
+
+    def __post_init__(self):
+        if self.paste not in ("target", "parts"):
+            raise ValueError(f"model.paste is {self.paste!r}; fix: set it to target or parts")
 
 
 def conv(cin: int, cout: int, stride: int = 1) -> nn.Sequential:
@@ -104,14 +115,23 @@ class LandmarkAutoencoder(nn.Module):
         # frames, a path for target information outside the windows that is negligible at batch 32.
         both = torch.cat([shape_frames, source_frames])
         landmarks, source_landmarks = self.pose(both).split(b)
-        target_features, source_features = self.appearance(both).split(b)
+        if self.cfg.paste == "parts":  # the target's features are not drawn: one appearance pass, the source's
+            target_features, source_features = None, self.appearance(source_frames)
+        else:
+            target_features, source_features = self.appearance(both).split(b)
         return landmarks, self.decoder(self.transported(target_features, source_features, landmarks, source_landmarks),
                                        landmarks)
 
-    def transported(self, target_features: torch.Tensor, source_features: torch.Tensor, landmarks: torch.Tensor,
+    def transported(self, target_features: torch.Tensor | None, source_features: torch.Tensor, landmarks: torch.Tensor,
                     source_landmarks: torch.Tensor) -> torch.Tensor:
-        """Source features with both frames' landmark windows erased, target features in the target's windows."""
-        size, std = target_features.shape[-1], self.cfg.transport_std
-        target_window = gaussian_maps(landmarks, size, std).amax(1, keepdim=True).to(target_features.dtype)
-        source_window = gaussian_maps(source_landmarks, size, std).amax(1, keepdim=True).to(target_features.dtype)
-        return (1 - source_window) * (1 - target_window) * source_features + target_window * target_features
+        """Source features with both frames' landmark windows erased, and in the target's windows either the
+        target's features or (target_features None: paste "parts") each landmark's source appearance."""
+        size, std, dtype = source_features.shape[-1], self.cfg.transport_std, source_features.dtype
+        target_maps = gaussian_maps(landmarks, size, std).to(dtype)
+        source_maps = gaussian_maps(source_landmarks, size, std).to(dtype)
+        target_window = target_maps.amax(1, keepdim=True)
+        kept = (1 - source_maps.amax(1, keepdim=True)) * (1 - target_window) * source_features
+        if target_features is not None:
+            return kept + target_window * target_features
+        parts = torch.einsum("bkhw,bchw->bkc", source_maps, source_features) / source_maps.sum((2, 3))[..., None]
+        return kept + torch.einsum("bkhw,bkc->bchw", target_maps, parts)

@@ -79,13 +79,14 @@ def test_config_overrides_and_unknown_keys():
         apply_overrides(cfg, ["data.bach_size=8"])
 
 
-@pytest.mark.parametrize("transport", [False, True])
-def test_training_steps_lower_the_loss_on_real_frames(rendered_lift_file, transport):
+@pytest.mark.parametrize("transport, paste", [(False, "target"), (True, "target"), (True, "parts")])
+def test_training_steps_lower_the_loss_on_real_frames(rendered_lift_file, transport, paste):
     from landmark.datamodule import LandmarkDataModule
     from landmark.train import build
 
     torch.manual_seed(0)
-    cfg = apply_overrides(load_yaml(ROOT / "configs/landmark/lift.yaml"), [*TINY, f"model.transport={transport}"])
+    cfg = apply_overrides(load_yaml(ROOT / "configs/landmark/lift.yaml"),
+                          [*TINY, f"model.transport={transport}", f"model.paste={paste}"])
     module, dm = build(cfg, rendered_lift_file, progress=False)
     assert isinstance(dm, LandmarkDataModule)
     dm.setup()
@@ -265,6 +266,22 @@ def test_transport_pastes_target_features_at_target_landmarks_and_erases_source_
     assert out[0, :, 8, 8].allclose(torch.tensor(2.0), atol=0.01)  # the target's own features
     assert out[0, :, 24, 24].abs().max() < 0.01  # the source's landmark window is erased
     assert out[0, :, 0, 31].allclose(torch.tensor(1.0), atol=0.01)  # far from both: the source's features
+
+
+def test_part_paste_draws_each_landmarks_source_appearance_at_its_target_place():
+    from landmark.model import LandmarkAutoencoder, ModelConfig
+
+    model = LandmarkAutoencoder(ModelConfig(num_landmarks=2, width=4, transport=True, transport_std=0.1, paste="parts"))
+    source = torch.ones(1, 4, 32, 32)
+    source[..., 20:29, 20:29] = 3.0  # what landmark 0 sits on in the source
+    at = pixel_centres(32)
+    source_landmarks = torch.stack([at[[24, 24]], at[[4, 4]]])[None]  # (x, y)
+    landmarks = torch.stack([at[[8, 24]], at[[24, 8]]])[None]  # landmark 0 moved left, landmark 1 to the top right
+    out = model.transported(None, source, landmarks, source_landmarks)
+    assert out[0, :, 24, 8].allclose(torch.tensor(3.0), atol=0.1)  # landmark 0's appearance, at its new place
+    assert out[0, :, 8, 24].allclose(torch.tensor(1.0), atol=0.1)  # landmark 1's
+    assert out[0, :, 24, 24].abs().max() < 0.05  # where landmark 0 was: erased, nothing of the source left
+    assert out[0, :, 0, 31].allclose(torch.tensor(1.0), atol=0.01)  # far from every window: the source's features
 
 
 def test_transport_forward_gives_each_frame_its_own_landmarks_and_features():

@@ -16,6 +16,8 @@ model:
   transport: true         # Transporter-style feature transport (landmark/model.py): draw what moves only at landmarks;
                           # without it all 16 park on Can's static robot base (docs/results.md, Landmarks)
   transport_std: 0.05     # of its windows, normalised units (2 = image width); 0.1 measured worse
+  paste: target           # what transport draws in the target's windows: target (its own features) or parts (each
+                          # landmark's appearance pooled from the source, Dundar et al.)
 loss:
   background_floor: 0.1   # weight of static pixels relative to a pixel that changed fully
   scales: 3               # L1 at full, half and quarter resolution

@@ -15,6 +15,7 @@ model:
   gaussian_std: 0.05
   transport: false        # Transporter-style feature transport (landmark/model.py): draw what moves only at landmarks
   transport_std: 0.1      # of its windows, normalised units (2 = image width)
+  paste: target           # with transport: target (its own features in its windows) or parts (pooled from the source)
 loss:
   background_floor: 0.1   # weight of static pixels relative to a pixel that changed fully
   scales: 3               # L1 at full, half and quarter resolution
