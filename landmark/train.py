@@ -14,7 +14,7 @@ from lightning.pytorch.loggers import CSVLogger, TensorBoardLogger
 from iris_common.config import load_yaml, save_yaml
 from iris_common.hdf5 import DatasetError
 from landmark.callbacks import LandmarkPictures
-from landmark.checkpoints import AtomicWeightsOnlyCheckpointIO, CheckpointError
+from landmark.checkpoints import AtomicWeightsOnlyCheckpointIO, CheckpointError, load_checkpoint
 from landmark.datamodule import LandmarkDataModule
 from landmark.distributed import is_ddp_worker
 from landmark.frames import only_camera, split_demos
@@ -41,8 +41,8 @@ RESUMABLE_CHANGES = {"trainer": ("max_steps", "accelerator", "compile", "channel
 # The filter keys, compared by the demos they select: null and robomimic's train/valid name one split
 # on a file that has both (split_demos).
 SPLIT_KEYS = ("train_key", "valid_key")
-# Trainer settings a config may leave out (configs written before DDP): one process.
-TRAINER_DEFAULTS = {"devices": 1, "strategy": "auto", "num_nodes": 1}
+# Trainer settings a config may leave out (configs written before DDP or fine-tuning): one process, random weights.
+TRAINER_DEFAULTS = {"devices": 1, "strategy": "auto", "num_nodes": 1, "init_weights": None}
 
 
 def with_trainer_defaults(cfg: dict) -> dict:
@@ -99,6 +99,22 @@ def check_resume_matches(saved: dict, now: dict, last: Path, config: Path) -> No
                               f"rerun with --config {config} to resume it, or pass a new --out")
 
 
+def load_init_weights(module: LandmarkModule, path: str | os.PathLike) -> None:
+    """Start `module` from another run's autoencoder weights (fine-tuning, e.g. with another model.paste):
+    the networks only, not that run's optimiser, step count or background."""
+    fix = "pass a landmarks.ckpt or checkpoints/last.ckpt written by scripts/pretrain_landmarks.py"
+    ckpt = load_checkpoint(path, "landmark checkpoint to start from", fix)
+    state = {k[len("model."):]: v for k, v in ckpt.get("state_dict", {}).items() if k.startswith("model.")}
+    if not state:
+        raise CheckpointError(path, "holds no landmark autoencoder weights (no state_dict model.*)", fix)
+    mine = module.model.state_dict()
+    unfit = sorted(k for k in mine.keys() | state.keys() if k not in state or k not in mine or state[k].shape != mine[k].shape)
+    if unfit:
+        raise CheckpointError(path, f"its weights do not fit this model ({', '.join(unfit[:3])} ...)",
+                              "start from a run with the same model.num_landmarks and model.width")
+    module.model.load_state_dict(state)
+
+
 def pretrain(cfg: dict, dataset: str | os.PathLike, out: str | os.PathLike, progress: bool = True,
              callbacks: Sequence[L.Callback] = ()) -> Path:
     """Train (resuming from OUT/checkpoints/last.ckpt when present) and write OUT/landmarks.ckpt.
@@ -118,6 +134,8 @@ def pretrain(cfg: dict, dataset: str | os.PathLike, out: str | os.PathLike, prog
     t = cfg["trainer"]
     L.seed_everything(t["seed"], workers=True, verbose=False)
     module, dm = build(cfg, dataset, progress)
+    if t.get("init_weights") and not last.exists():  # a resumed run has its own weights
+        load_init_weights(module, t["init_weights"])
     loggers = [CSVLogger(out, name="logs"), TensorBoardLogger(out, name="tensorboard")]
     checkpoints = ModelCheckpoint(dirpath=out / "checkpoints", filename="step_{step:06d}", auto_insert_metric_name=False,
                                   every_n_train_steps=t["checkpoint_every_steps"], save_top_k=-1, save_last=True)

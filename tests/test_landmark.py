@@ -123,6 +123,20 @@ def test_pretrain_writes_checkpoints_config_logs_and_pictures(trained):
     assert picture.shape[0] > 4 * 256 and picture.std() > 10
 
 
+def test_a_run_can_start_from_another_runs_weights(trained, rendered_lift_file):
+    from landmark.checkpoints import CheckpointError, load_checkpoint
+    from landmark.train import build, load_init_weights
+
+    cfg = apply_overrides(load_yaml(ROOT / "configs/landmark/lift.yaml"), [*TINY, "model.transport=true", "model.paste=parts"])
+    module, _ = build(cfg, rendered_lift_file, progress=False)
+    load_init_weights(module, trained / "landmarks.ckpt")
+    saved = load_checkpoint(trained / "landmarks.ckpt")["state_dict"]
+    assert all(v.equal(saved[f"model.{k}"]) for k, v in module.model.state_dict().items())
+    wider, _ = build(apply_overrides(cfg, ["model.width=24"]), rendered_lift_file, progress=False)
+    with pytest.raises(CheckpointError, match="do not fit this model.*same model.num_landmarks and model.width"):
+        load_init_weights(wider, trained / "landmarks.ckpt")
+
+
 def test_resume_continues_the_step_count(trained, rendered_lift_file):
     from iris_vision.scripts import pretrain_landmarks
 

@@ -47,3 +47,4 @@ trainer:
   checkpoint_every_steps: 200
   accelerator: auto
   seed: 0
+  init_weights: null      # a landmarks.ckpt to start from (fine-tuning: weights only), else random
