@@ -1,7 +1,7 @@
 """What results/ ships: the landmark encoders load weights-only and read live frames of their camera; the
 policies are small and carry their encoder; the Lift policies act in the simulator from live-rendered frames
 and lift the cube; the Can state policy puts the can in its bin; the two image policies that fail most
-instances (Can from landmarks, Lift from landmarks alone) act from live frames."""
+instances (Can from landmarks, with and without proprioception, and Lift from landmarks alone) act from live frames."""
 
 import numpy as np
 import pytest
@@ -20,6 +20,7 @@ POLICY = ROOT / "results" / "policies" / "lift_image_proprio_iris.ckpt"
 RELATIVE_POLICY = ROOT / "results" / "policies" / "lift_image_relative_iris.ckpt"
 CAN_STATE_POLICY = ROOT / "results" / "policies" / "can_lowdim_iris.ckpt"
 CAN_IMAGE_POLICY = ROOT / "results" / "policies" / "can_image_proprio_iris.ckpt"
+CAN_LANDMARKS_ONLY_POLICY = ROOT / "results" / "policies" / "can_image_iris.ckpt"
 LANDMARKS_ONLY_POLICY = ROOT / "results" / "policies" / "lift_image_iris.ckpt"
 SHIPPED = {"lift": ROOT / "results" / "landmarks" / "lift.ckpt", "can": ROOT / "results" / "landmarks" / "can.ckpt"}
 
@@ -56,18 +57,20 @@ def test_shipped_policy_solves_test_instance_1000(policy, obs, horizon):
 
 def test_shipped_policies_are_small_and_image_policies_embed_their_encoder():
     policies = sorted((ROOT / "results" / "policies").glob("*.ckpt"))
-    assert {POLICY, RELATIVE_POLICY, CAN_STATE_POLICY, CAN_IMAGE_POLICY, LANDMARKS_ONLY_POLICY} <= set(policies)
+    assert {POLICY, RELATIVE_POLICY, CAN_STATE_POLICY, CAN_IMAGE_POLICY, CAN_LANDMARKS_ONLY_POLICY,
+            LANDMARKS_ONLY_POLICY} <= set(policies)
     for path in policies:
         assert path.stat().st_size <= 15 * 2**20, path.name
         blob = torch.load(path, map_location="cpu", weights_only=True)["landmark_encoder"]
         assert (blob is not None and isinstance(blob["bytes"], bytes)) == ("image" in path.name), path.name
 
 
-@pytest.mark.parametrize(("policy", "obs"), [(CAN_IMAGE_POLICY, "image_proprio"), (LANDMARKS_ONLY_POLICY, "image")],
-                         ids=["can_image_proprio", "lift_image"])
+@pytest.mark.parametrize(("policy", "obs"), [(CAN_IMAGE_POLICY, "image_proprio"), (CAN_LANDMARKS_ONLY_POLICY, "image"),
+                                             (LANDMARKS_ONLY_POLICY, "image")],
+                         ids=["can_image_proprio", "can_image", "lift_image"])
 def test_shipped_policies_that_fail_most_instances_act_from_live_frames(policy, obs):
-    """Can from landmarks (4 %) and Lift from landmarks alone (32 %) fail most instances (docs/results.md, Table I):
-    each must load, with its embedded encoder, and act from live-rendered frames."""
+    """Can from landmarks + proprioception (4 %) or alone (2 %) and Lift from landmarks alone (32 %) fail most
+    instances (docs/results.md, Table I): each must load, with its embedded encoder, and act from live-rendered frames."""
     cfg = EvalConfig(episodes=1, seed=1000, horizon=5, workers=0, num_envs=1, obs=obs, progress=False)
     ev = evaluate(str(policy), cfg)
     assert ev.episodes[0].error is None and ev.episodes[0].length == 5
