@@ -15,7 +15,7 @@ class LandmarkPictures(L.Callback):
     """Writes `<out>/pictures/step_<N>.png` at each validation and `<out>/landmarks.png` at the end.
 
     Rows: held-out frames with landmarks; their reconstructions (appearance from the frame below, and, with
-    model.transport, from the frame itself inside its landmarks' windows);
+    model.transport and paste "target", from the frame itself inside its landmarks' windows);
     those source frames; then one held-out demo over time, to see the landmarks follow the scene.
     """
 

@@ -48,6 +48,8 @@ class ModelConfig:
     def __post_init__(self):
         if self.paste not in ("target", "parts"):
             raise ValueError(f"model.paste is {self.paste!r}; fix: set it to target or parts")
+        if self.paste == "parts" and not self.transport:
+            raise ValueError("model.paste: parts pastes into transport's windows; fix: set model.transport: true as well")
 
 
 def conv(cin: int, cout: int, stride: int = 1) -> nn.Sequential:
@@ -111,8 +113,9 @@ class LandmarkAutoencoder(nn.Module):
             landmarks = self.pose(shape_frames)
             return landmarks, self.decoder(self.appearance(source_frames), landmarks)
         b = len(shape_frames)
-        # One pass per network over both frames: half the calls. Batch norm's statistics then mix the two
-        # frames, a path for target information outside the windows that is negligible at batch 32.
+        # One pass per network over both frames (paste "target"; "parts" needs the source's appearance only):
+        # half the calls. Batch norm's statistics then mix the two frames, a path for target information
+        # outside the windows that is negligible at batch 32.
         both = torch.cat([shape_frames, source_frames])
         landmarks, source_landmarks = self.pose(both).split(b)
         if self.cfg.paste == "parts":  # the target's features are not drawn: one appearance pass, the source's
@@ -134,4 +137,7 @@ class LandmarkAutoencoder(nn.Module):
         if target_features is not None:
             return kept + target_window * target_features
         parts = torch.einsum("bkhw,bchw->bkc", source_maps, source_features) / source_maps.sum((2, 3))[..., None]
-        return kept + torch.einsum("bkhw,bkc->bchw", target_maps, parts)
+        # Where windows overlap, their parts mix in proportion (a weighted mean, bounded as paste "target" is),
+        # not add up: 16 landmarks in one clump would otherwise paste 16 times one part's features.
+        mix = target_maps / target_maps.sum(1, keepdim=True).clamp_min(1e-6)
+        return kept + target_window * torch.einsum("bkhw,bkc->bchw", mix, parts)

@@ -12,6 +12,7 @@ from lightning.pytorch.callbacks import ModelCheckpoint
 from lightning.pytorch.loggers import CSVLogger, TensorBoardLogger
 
 from iris_common.config import load_yaml, save_yaml
+from iris_common.files import file_sha256
 from iris_common.hdf5 import DatasetError
 from landmark.callbacks import LandmarkPictures
 from landmark.checkpoints import AtomicWeightsOnlyCheckpointIO, CheckpointError, load_checkpoint
@@ -60,9 +61,17 @@ def with_model_defaults(cfg: dict) -> dict:
 
 
 def run_record(cfg: dict, dataset: str | os.PathLike) -> dict:
-    """The config as saved in OUT/config.yaml: with the dataset it trains on, by absolute path and size."""
+    """The config as saved in OUT/config.yaml: with the dataset it trains on, by absolute path and size,
+    and the weights it started from (trainer.init_weights) by content, which a later copy may replace."""
     dataset = Path(dataset)
-    return {**cfg, "dataset": str(dataset.resolve()), "dataset_bytes": dataset.stat().st_size if dataset.exists() else None}
+    record = {**cfg, "dataset": str(dataset.resolve()), "dataset_bytes": dataset.stat().st_size if dataset.exists() else None}
+    init = cfg.get("trainer", {}).get("init_weights")
+    if init:
+        if not Path(init).is_file():
+            raise CheckpointError(init, "trainer.init_weights names no file",
+                                  "pass a landmarks.ckpt written by scripts/pretrain_landmarks.py, or null for random weights")
+        record["init_weights_sha256"] = file_sha256(init)
+    return record
 
 
 def _flat(record: dict, prefix: str = "") -> dict:

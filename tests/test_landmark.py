@@ -137,6 +137,24 @@ def test_a_run_can_start_from_another_runs_weights(trained, rendered_lift_file):
         load_init_weights(wider, trained / "landmarks.ckpt")
 
 
+def test_pretraining_from_init_weights_starts_at_them_and_records_them(trained, rendered_lift_file, tmp_path):
+    from iris_common.files import file_sha256
+    from iris_vision.scripts import pretrain_landmarks
+    from landmark.checkpoints import load_checkpoint
+
+    init = trained / "landmarks.ckpt"
+    argv = ["--dataset", str(rendered_lift_file), "--max-steps", "1", "--quiet", *TINY_FLAGS,
+            "--set", "optim.lr=0"]  # no step moves a weight: the run's weights are where it started
+    assert pretrain_landmarks.main([*argv, "--out", str(tmp_path), "--set", f"trainer.init_weights={init}"]) == 0
+    start, end = (load_checkpoint(p)["state_dict"] for p in (init, tmp_path / "landmarks.ckpt"))
+    batch_norm_stats = ("running_mean", "running_var", "num_batches_tracked")  # a training step moves these
+    weights = [k for k in start if k.startswith("model.") and not k.endswith(batch_norm_stats)]
+    assert weights and all(end[k].equal(start[k]) for k in weights)
+    assert load_yaml(tmp_path / "config.yaml")["init_weights_sha256"] == file_sha256(init)
+    missing = ["--out", str(tmp_path / "missing"), "--set", "trainer.init_weights=nowhere.ckpt"]
+    assert pretrain_landmarks.main([*argv, *missing]) == 2 and not (tmp_path / "missing" / "config.yaml").exists()
+
+
 def test_resume_continues_the_step_count(trained, rendered_lift_file):
     from iris_vision.scripts import pretrain_landmarks
 
@@ -296,6 +314,12 @@ def test_part_paste_draws_each_landmarks_source_appearance_at_its_target_place()
     assert out[0, :, 8, 24].allclose(torch.tensor(1.0), atol=0.1)  # landmark 1's
     assert out[0, :, 24, 24].abs().max() < 0.05  # where landmark 0 was: erased, nothing of the source left
     assert out[0, :, 0, 31].allclose(torch.tensor(1.0), atol=0.01)  # far from every window: the source's features
+    # Two landmarks on one spot paste the mean of their parts, not the sum, as one window pastes one part.
+    both_there = torch.stack([at[[8, 24]], at[[8, 24]]])[None]
+    out = model.transported(None, source, both_there, source_landmarks)
+    assert out[0, :, 24, 8].allclose(torch.tensor(2.0), atol=0.1)
+    with pytest.raises(ValueError, match="model.paste: parts pastes into transport's windows"):
+        ModelConfig(paste="parts")
 
 
 def test_transport_forward_gives_each_frame_its_own_landmarks_and_features():
@@ -314,6 +338,9 @@ def test_transport_forward_gives_each_frame_its_own_landmarks_and_features():
     assert landmarks.allclose(torch.tensor(0.2)) and seen["lt"].allclose(torch.tensor(0.2))
     assert seen["ls"].allclose(torch.tensor(0.7))
     assert seen["t"].allclose(model.appearance(target)) and seen["s"].allclose(model.appearance(source))
+    model.cfg.paste = "parts"  # the source's parts are pasted: the target's appearance is not computed
+    model(target, source)
+    assert seen["t"] is None and seen["s"].allclose(model.appearance(source))
 
 
 def test_a_transport_checkpoint_encodes_with_the_plain_pose_encoder(rendered_lift_file, tmp_path):

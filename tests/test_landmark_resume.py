@@ -23,10 +23,11 @@ def test_a_run_begun_under_the_old_config_resumes_and_a_real_change_is_refused(t
     out = tmp_path / "landmarks"
     argv = ["--dataset", str(frames), "--out", str(out), "--quiet", *[a for s in TINY for a in ("--set", s)]]
     assert pretrain_landmarks.main([*argv, "--max-steps", "2"]) == 0
-    # The run's config as written before the filter keys became null and the model gained transport.
+    # The run's config as written before the filter keys became null, the model gained transport and its
+    # paste, and the trainer init_weights.
     saved = load_yaml(out / "config.yaml")
     saved["data"].update(train_key="train", valid_key="valid")
-    del saved["model"]["transport"], saved["model"]["transport_std"]
+    del saved["model"]["transport"], saved["model"]["transport_std"], saved["model"]["paste"], saved["trainer"]["init_weights"]
     save_yaml(saved, out / "config.yaml")
     last = out / "checkpoints" / "last.ckpt"
     for setting, line in [("model.transport=true", "another config than the run's (model.transport: False -> True)"),
