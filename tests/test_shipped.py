@@ -1,6 +1,6 @@
 """What results/ ships: the landmark encoders load weights-only and read live frames of their camera; the
 policies are small and carry their encoder; the Lift policies act in the simulator from live-rendered frames
-and lift the cube; the Can state policy puts the can in its bin; the two image policies that fail most
+and lift the cube; the Can state policy puts the can in its bin; the three image policies that fail most
 instances (Can from landmarks, with and without proprioception, and Lift from landmarks alone) act from live frames."""
 
 import numpy as np
