@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -12,6 +13,7 @@ from torch import nn
 from iris_common.files import file_sha256
 from landmark.checkpoints import CheckpointError, load_checkpoint
 from landmark.model import ModelConfig, PoseEncoder
+from landmark.spatial import softmax_maps
 
 
 class LandmarkEncoder(nn.Module):
@@ -58,12 +60,11 @@ class LandmarkEncoder(nn.Module):
             raise ValueError(f"landmark encoder {self.checkpoint or ''} expects ({s}, {s}, 3) frames of camera "
                              f"'{self.camera}', got shape {tuple(shape)}; render frames with --size {s} --camera {self.camera}")
 
-    @torch.inference_mode()
-    def forward(self, frames: np.ndarray | torch.Tensor, batch_size: int = 256) -> torch.Tensor:
+    def _batches(self, frames: np.ndarray | torch.Tensor, batch_size: int) -> Iterator[torch.Tensor]:
+        """Frames (B, H, W, 3) -> float (b, 3, H, W) batches in [0, 1], channels-last, on the encoder's device."""
         frames = torch.as_tensor(frames)
         self.check_frames(tuple(frames.shape))
         device = next(self.parameters()).device
-        codes = []
         for chunk in frames.split(batch_size):
             x = chunk.to(device).permute(0, 3, 1, 2)
             # Float frames must be in [0, 1]: floats in 0-255 would encode, without complaint, to garbage.
@@ -72,5 +73,14 @@ class LandmarkEncoder(nn.Module):
                                  f"{float(x.max()):.0f}; it reads uint8 (0-255) or float in [0, 1]: pass the uint8 "
                                  "frames, or divide by 255")
             x = x.float() / 255 if x.dtype == torch.uint8 else x.float()
-            codes.append(self.pose(x.contiguous(memory_format=torch.channels_last)).reshape(len(x), -1))
+            yield x.contiguous(memory_format=torch.channels_last)
+
+    @torch.inference_mode()
+    def forward(self, frames: np.ndarray | torch.Tensor, batch_size: int = 256) -> torch.Tensor:
+        codes = [self.pose(x).reshape(len(x), -1) for x in self._batches(frames, batch_size)]
         return torch.cat(codes).float()
+
+    @torch.inference_mode()
+    def heatmaps(self, frames: np.ndarray | torch.Tensor, batch_size: int = 256) -> torch.Tensor:
+        """(B, K, 32, 32) float32 probabilities whose means are the landmarks: where each landmark's mass lies."""
+        return torch.cat([softmax_maps(self.pose.logits(x)) for x in self._batches(frames, batch_size)])

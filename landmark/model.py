@@ -69,8 +69,12 @@ class PoseEncoder(nn.Module):
         self.features = trunk(cfg.width)
         self.heatmaps = nn.Conv2d(cfg.width, cfg.num_landmarks, 1)
 
+    def logits(self, frames: torch.Tensor) -> torch.Tensor:
+        """(B, K, 32, 32) heatmap logits; the landmarks are their spatial softmax's means."""
+        return self.heatmaps(self.features(frames))
+
     def forward(self, frames: torch.Tensor) -> torch.Tensor:
-        return spatial_softmax(self.heatmaps(self.features(frames)))
+        return spatial_softmax(self.logits(frames))
 
 
 class Decoder(nn.Module):

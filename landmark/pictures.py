@@ -31,6 +31,18 @@ def draw_landmarks(frames: np.ndarray, landmarks: np.ndarray, scale: int = 2, ra
     return np.stack(out)
 
 
+def draw_heatmaps(frames: np.ndarray, maps: np.ndarray, scale: int = 2) -> np.ndarray:
+    """(B, H, W, 3) uint8 frames, (B, h, w) one landmark's probabilities -> (B, sH, sW, 3): the frame dimmed and
+    the map in green, each scaled to its own peak, so a second mode shows as well as the first."""
+    b, h, w, _ = frames.shape
+    peak = maps.reshape(b, -1).max(1)[:, None, None]
+    alpha = np.stack([cv2.resize(m, (w * scale, h * scale), interpolation=cv2.INTER_NEAREST)
+                      for m in (maps / np.maximum(peak, 1e-12)).astype(np.float32)])[..., None]
+    big = np.stack([cv2.resize(f, (w * scale, h * scale), interpolation=cv2.INTER_NEAREST) for f in frames])
+    green = np.array([0, 255, 0], np.float32)
+    return (big * (0.45 + 0.2 * (1 - alpha)) + green * 0.55 * alpha).clip(0, 255).astype(np.uint8)
+
+
 def grid(rows: list[np.ndarray], pad: int = 2) -> np.ndarray:
     """Rows of (B, H, W, 3) images -> one image, white padding."""
     h, w = rows[0].shape[1:3]

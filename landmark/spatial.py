@@ -15,10 +15,16 @@ def pixel_centres(size: int, device: torch.device | None = None, dtype: torch.dt
     return (2 * torch.arange(size, device=device, dtype=dtype) + 1) / size - 1
 
 
+def softmax_maps(heatmaps: torch.Tensor) -> torch.Tensor:
+    """(B, K, H, W) logits -> (B, K, H, W) float32 probabilities, each map summing to 1."""
+    b, k, h, w = heatmaps.shape
+    return torch.softmax(heatmaps.float().reshape(b, k, h * w), dim=-1).reshape(b, k, h, w)
+
+
 def spatial_softmax(heatmaps: torch.Tensor) -> torch.Tensor:
     """(B, K, H, W) logits -> (B, K, 2) expected (x, y) under the softmax over each map."""
     b, k, h, w = heatmaps.shape
-    prob = torch.softmax(heatmaps.float().reshape(b, k, h * w), dim=-1).reshape(b, k, h, w)
+    prob = softmax_maps(heatmaps)
     xs = pixel_centres(w, heatmaps.device)
     ys = pixel_centres(h, heatmaps.device)
     x = (prob.sum(dim=2) * xs).sum(dim=-1)

@@ -2,6 +2,7 @@
 
 import math
 
+import cv2
 import h5py
 import numpy as np
 import pytest
@@ -237,14 +238,27 @@ def test_lattice_warp_matches_the_per_pixel_spline():
 def test_probe_scores_landmarks_beside_both_baselines(trained, rendered_lift_file, tmp_path, capsys):
     from iris_vision.scripts import probe_landmarks
 
-    out = tmp_path / "probe.md"
+    out, picture = tmp_path / "probe.md", tmp_path / "following.png"
     assert probe_landmarks.main(["--ckpt", str(trained / "landmarks.ckpt"), "--dataset", str(rendered_lift_file),
-                                 "--out", str(out), "--quiet"]) == 0
+                                 "--out", str(out), "--picture", str(picture), "--quiet"]) == 0
     table = out.read_text()
     assert table in capsys.readouterr().out + "\n"
     for word in ("landmarks R²", "untrained R²", "pca32 R²", "| eef |", "| object |", "| object_at_rest |", "| gripper |",
-                 "jitter", "following"):
+                 "jitter", "following", "start spot"):
         assert word in table
+    image = cv2.imread(str(picture))
+    rows = 2 if "(0 frames)" in table else 4  # resting frames, and carried ones where a held-out demo lifts
+    assert image.shape[0] == rows * (256 + 2) + 2 and image.shape[1] > 256  # each a frame, then its heatmap, 2x
+
+
+def test_encoder_heatmaps_are_the_distributions_whose_means_are_its_codes(trained):
+    enc = LandmarkEncoder.load(trained / "landmarks.ckpt")
+    frames = torch.randint(0, 256, (3, 128, 128, 3), dtype=torch.uint8)
+    maps = enc.heatmaps(frames)
+    assert maps.shape == (3, 16, 32, 32) and torch.allclose(maps.sum((2, 3)), torch.ones(3, 16), atol=1e-5)
+    c = pixel_centres(32)
+    means = torch.stack([(maps.sum(2) * c).sum(-1), (maps.sum(3) * c).sum(-1)], -1)
+    assert torch.allclose(means.reshape(3, -1), enc(frames), atol=1e-5)
 
 
 def test_object_at_rest_is_each_demos_prefix_before_the_object_moves(rendered_lift_file):
@@ -282,6 +296,8 @@ def test_following_scores_the_landmark_of_the_resting_object_once_it_is_carried(
     assert fo.landmark == 0 and fo.at_rest_px == 0 and fo.carried_frames == 6
     # px = normalised distance x size / 2; left behind, per demo: 0.5, 0.56, 0.71 -> median 0.56 x 4
     assert fo.carried_px == pytest.approx(0.0 if follows else np.hypot(0.5, 0.25) * 4)
+    assert fo.start_spot_px == pytest.approx(np.hypot(0.5, 0.25) * 4 if follows else 0.0)
+    assert fo.carried_on_object == (1.0 if follows else 0.0)  # within half a pixel of the 8 px frame
     assert fo.nearest_carried_px == pytest.approx(0.0 if follows else 0.25 * 4)
     resting = following(codes[at_rest], objects[at_rest], at_rest[at_rest],
                         Frames(frames.images[at_rest], np.repeat([0, 1], 3), np.array([0, 3]), frames.names), projection)

@@ -10,8 +10,10 @@ object's position is the gripper's, which the arm's landmarks give, and that hid
 resting object is placed.
 
 `following` asks whether a landmark stays on the object once it is carried: the landmark nearest the
-resting object, and its distance to the object's image position at rest and while carried. A
-landmark left on the object's start spot makes "carrying it" and "not yet holding it" look alike.
+resting object, and its distance to the object's image position at rest and while carried, and to
+the object's start spot while carried. A landmark left on the start spot makes "carrying it" and
+"not yet holding it" look alike; one that jumps elsewhere does not, though it no longer places the
+object. `following_picture` shows which: that landmark's heatmap on resting and carried frames.
 """
 
 from __future__ import annotations
@@ -28,11 +30,13 @@ from iris_vision.data.observations import eef_projection, landmarks_to_eef
 from iris_vision.data.robomimic_hdf5 import read, read_env_args
 from landmark import LandmarkEncoder
 from landmark.frames import Frames, load_frames, split_demos
+from landmark.pictures import draw_heatmaps, draw_landmarks, grid
 from landmark.probe import PixelPCA, fit_probe, jitter_ratio, mean_error, r2, ridge_predict
 
 OBJECT_KEYS = ("cube_pos", "Can_pos")
 REST_TOLERANCE = 0.005  # m: an object this close to where its demo started has not been moved yet
 CARRIED = 0.03  # m: an object this far from where its demo started is being carried
+ON_OBJECT = 1 / 16  # of the frame's width (8 px at 128): a landmark this close to the object's centre is on it
 
 
 def probe_targets(path: str | os.PathLike, demos: list[str]) -> dict[str, np.ndarray]:
@@ -58,26 +62,37 @@ def probe_targets(path: str | os.PathLike, demos: list[str]) -> dict[str, np.nda
 @dataclass
 class ProbeResult:
     """Per method: {target: (R², mean error in cm)}, mean |error| per axis (cm), its jitter ratio on
-    held-out demos, seconds taken, and (coordinates only, a camera fixed in the world) its following."""
+    held-out demos, seconds taken, and (coordinates only, a camera fixed in the world) its following; and the
+    trained encoder's following picture."""
 
     scores: dict[str, dict[str, tuple[float, float]]] = field(default_factory=dict)
     axes: dict[str, dict[str, list[float]]] = field(default_factory=dict)
     jitter: dict[str, float] = field(default_factory=dict)
     seconds: dict[str, float] = field(default_factory=dict)
     following: dict[str, Following] = field(default_factory=dict)
+    picture: np.ndarray | None = None  # following_picture of the trained encoder's following landmark
 
 
 @dataclass
 class Following:
     """The landmark nearest the resting object and its median distance (px) to the object's image position,
-    at rest and while carried; and the nearest landmark of any number while carried (the arm's, mostly).
-    The carried distances are NaN when no held-out frame has the object carried."""
+    at rest and while carried, and to the object's start spot while carried; the nearest landmark of any
+    number while carried (the arm's, mostly); and the share of carried frames with that landmark on the
+    object, which a median hides when it follows the object over part of its path only. The carried
+    figures are NaN when no held-out frame has the object carried."""
 
     landmark: int
     at_rest_px: float
     carried_px: float
     nearest_carried_px: float
     carried_frames: int
+    start_spot_px: float = float("nan")  # the landmark's distance to the object's start spot while carried
+    carried_on_object: float = float("nan")  # the share of carried frames with the landmark on the object (ON_OBJECT)
+
+
+def carried_frames(objects: np.ndarray, frames: Frames) -> np.ndarray:
+    """(N,) bool: the object more than CARRIED from where its demo started."""
+    return np.linalg.norm(objects - objects[frames.start[frames.demo]], axis=1) > CARRIED
 
 
 def following(codes: np.ndarray, objects: np.ndarray, at_rest: np.ndarray, frames: Frames,
@@ -85,15 +100,36 @@ def following(codes: np.ndarray, objects: np.ndarray, at_rest: np.ndarray, frame
     """`codes` (N, 2K) of `frames`, `objects` (N, 3) the object's position (m), `at_rest` (N,) the frames before it
     first moves (probe_targets), `projection` the camera's (3, 4) (observations.eef_projection)."""
     size = frames.images.shape[1]
-    offsets = landmarks_to_eef(codes, objects, projection).reshape(len(codes), -1, 2)  # landmark - object, normalised
-    distance = np.linalg.norm(offsets, axis=-1) * size / 2  # (N, K) px
-    carried = np.linalg.norm(objects - objects[frames.start[frames.demo]], axis=1) > CARRIED
+
+    def px(points: np.ndarray) -> np.ndarray:  # (N, K) landmark-to-point distances
+        offsets = landmarks_to_eef(codes, points, projection).reshape(len(codes), -1, 2)  # normalised
+        return np.linalg.norm(offsets, axis=-1) * size / 2
+
+    distance = px(objects)
+    carried = carried_frames(objects, frames)
     at_rest_median = np.median(distance[at_rest], axis=0)
     k = int(at_rest_median.argmin())
     if not carried.any():
         return Following(k, float(at_rest_median[k]), float("nan"), float("nan"), 0)
+    start_spot = px(objects[frames.start[frames.demo]])
     return Following(k, float(at_rest_median[k]), float(np.median(distance[carried, k])),
-                     float(np.median(distance[carried].min(1))), int(carried.sum()))
+                     float(np.median(distance[carried].min(1))), int(carried.sum()),
+                     float(np.median(start_spot[carried, k])), float(np.mean(distance[carried, k] < ON_OBJECT * size)))
+
+
+def following_picture(encoder: LandmarkEncoder, frames: Frames, codes: np.ndarray, objects: np.ndarray,
+                      at_rest: np.ndarray, landmark: int, columns: int = 6) -> np.ndarray:
+    """Up to `columns` resting frames, then as many carried ones, spread over the held-out demos: each frame
+    with all landmarks, and under it `landmark`'s heatmap (pictures.draw_heatmaps)."""
+    rows, k = [], encoder.cfg.num_landmarks
+    for chosen in (at_rest, carried_frames(objects, frames)):
+        index = np.flatnonzero(chosen)
+        if len(index) == 0:
+            continue
+        index = index[np.linspace(0, len(index) - 1, min(columns, len(index))).round().astype(int)]
+        rows.append(draw_landmarks(frames.images[index], codes[index].reshape(len(index), k, 2)))
+        rows.append(draw_heatmaps(frames.images[index], encoder.heatmaps(frames.images[index])[:, landmark].numpy()))
+    return grid(rows)
 
 
 def probe(encoder: LandmarkEncoder, path: str | os.PathLike, train_key: str | None = None, valid_key: str | None = None,
@@ -134,6 +170,9 @@ def probe(encoder: LandmarkEncoder, path: str | os.PathLike, train_key: str | No
             result.jitter[name] = jitter_ratio(x_valid, valid.start)
             if projection is not None:
                 result.following[name] = following(x_valid, y_valid["object"], rest_valid, valid, projection)
+        if name == "landmarks" and projection is not None:
+            result.picture = following_picture(encoder, valid, x_valid, y_valid["object"], rest_valid,
+                                               result.following[name].landmark)
     return result
 
 
@@ -157,5 +196,7 @@ def format_probe(result: ProbeResult) -> str:
     for m, fo in result.following.items():
         lines.append(f"{m}: following (median px): landmark {fo.landmark}, nearest the resting object, {fo.at_rest_px:.1f} "
                      f"from it at rest and {fo.carried_px:.1f} while carried; nearest landmark while carried "
-                     f"{fo.nearest_carried_px:.1f} ({fo.carried_frames} frames)")
+                     f"{fo.nearest_carried_px:.1f} ({fo.carried_frames} frames); landmark {fo.landmark} while carried: "
+                     f"{fo.start_spot_px:.1f} from the object's start spot, on the object in "
+                     f"{100 * fo.carried_on_object:.0f} % of the frames")
     return "\n".join(lines)

@@ -9,7 +9,8 @@ gripper opening, fitted on the training demos (mask/train) and scored on held-ou
 pixels and the untrained architecture on the same split; plus landmark jitter between consecutive
 frames relative to their motion, and following: how far the landmark of the resting object is from it
 once the object is carried (px).
-Writes the table to --out (default: probe.md beside the checkpoint), which must not exist yet.
+Writes the table to --out (default: probe.md beside the checkpoint), which must not exist yet, and
+with --picture PNG the following landmark's heatmaps on resting and carried held-out frames.
 """
 
 from __future__ import annotations
@@ -32,6 +33,9 @@ def main(argv: list[str] | None = None) -> int:
                         "mask/valid, else every tenth demo is held out); a key named must exist")
     p.add_argument("--valid-key", default=None, help="filter key the probe is scored on (default: mask/valid, as above)")
     p.add_argument("--out", default=None)
+    p.add_argument("--picture", default=None,
+                   help="PNG to write: held-out frames at rest and carried, each with the landmarks and, under it, "
+                        "the heatmap of the landmark nearest the resting object (a fixed camera only)")
     p.add_argument("--quiet", action="store_true")
     args = p.parse_args(argv)
 
@@ -40,12 +44,15 @@ def main(argv: list[str] | None = None) -> int:
     from iris_vision.eval.landmark_probe import format_probe, probe
     from landmark import LandmarkEncoder
     from landmark.frames import split_keys
+    from landmark.pictures import save_png
 
     out = Path(args.out or Path(args.ckpt).with_name("probe.md"))
     try:
         # As every output: checked before the work (not an existing file, a directory or an input), one
         # run at a time (OUT.lock), written complete or not at all.
         check_new_output(out, inputs=[args.ckpt, args.dataset])
+        if args.picture:
+            check_new_output(args.picture, inputs=[args.ckpt, args.dataset])
         with output_lock(out):
             with open_dataset(args.dataset) as f:  # the file's checks (NaN in the probe's targets, say), and its masks
                 masks = read_masks(f)
@@ -56,6 +63,11 @@ def main(argv: list[str] | None = None) -> int:
             encoder = LandmarkEncoder.load(args.ckpt)
             result = probe(encoder, args.dataset, args.train_key, args.valid_key, progress=not args.quiet)
             table = f"Probe of {args.ckpt} on {args.dataset} ({split})\n\n" + format_probe(result)
+            if args.picture:
+                if result.picture is None:
+                    raise ValueError(f"{args.ckpt}: camera '{encoder.camera}' moves with the arm, so no landmark "
+                                     "follows a fixed object and there is no picture; fix: drop --picture")
+                save_png(args.picture, result.picture)
             with atomic_output(out) as tmp:
                 tmp.write_text(table + "\n")
     except (OSError, ValueError) as e:
