@@ -7,12 +7,12 @@ import torch
 
 from landmark import losses
 from landmark.model import LandmarkAutoencoder, ModelConfig
-from landmark.warps import colour_jitter, random_tps, warp_images, warp_points
+from landmark.warps import colour_jitter, random_shading, random_tps, warp_images, warp_points
 
 # The settings the losses and augmentations read. Their values come from the config alone
 # (configs/landmark/<task>.yaml): no second set of defaults here to disagree with it.
 LOSS_KEYS = ("background_floor", "scales", "ssim", "equivariance", "separation", "separation_std", "stillness", "stillness_std")
-AUGMENT_KEYS = ("jitter", "tps_rotation", "tps_scale", "tps_translation", "tps_jitter", "tps_lattice")
+AUGMENT_KEYS = ("jitter", "shading", "tps_rotation", "tps_scale", "tps_translation", "tps_jitter", "tps_lattice")
 
 
 def to_float(frames: torch.Tensor, channels_last: bool) -> torch.Tensor:
@@ -46,6 +46,8 @@ class LandmarkModule(L.LightningModule):
         c, cl = self.loss_cfg, self.hparams.channels_last
         target, source = to_float(target_u8, cl), to_float(source_u8, cl)
         shape_in = self.jitter(target) if augment else target  # one jitter serves both shape passes
+        if augment and self.aug["shading"]:
+            shape_in = random_shading(shape_in, self.aug["shading"])
         landmarks, recon = self.model(shape_in, source)
         weights = losses.motion_weights(target, source, self.background, c["background_floor"])
         out = {"reconstruction": losses.weighted_reconstruction(recon.float(), target, weights, c["scales"], c["ssim"])}

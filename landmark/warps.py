@@ -1,4 +1,4 @@
-"""Batched random image warps on the training device (kornia): thin-plate splines and colour jitter.
+"""Batched random image warps on the training device (kornia): thin-plate splines, colour jitter and shading.
 
 A warp is a spline T mapping each *output* pixel to the input point it samples. Landmarks are
 equivariant when T(landmarks(warped image)) = landmarks(image), which `warp_points` evaluates
@@ -87,3 +87,12 @@ def warp_points(points: torch.Tensor, warp: TPSWarp) -> torch.Tensor:
 def colour_jitter(brightness: float, contrast: float, saturation: float, hue: float) -> torch.nn.Module:
     """Per-image random colour change; the shape path sees only these copies (Dundar: 0.4, 0.4, 0.4, 0.3)."""
     return kornia.augmentation.ColorJitter(brightness, contrast, saturation, hue, p=1.0)
+
+
+def random_shading(images: torch.Tensor, strength: float, grid: int = 4) -> torch.Tensor:
+    """(B, 3, H, W) in [0, 1] times a smooth random brightness field, exp(strength * N(0, 1)) on a grid x grid
+    lattice, bilinearly upsampled: unlike colour jitter it differs across the frame, so the tone around an
+    object (Can's light start bin, dark target bin) stops being a cue for finding it."""
+    b, _, h, w = images.shape
+    gains = torch.exp(strength * torch.randn(b, 1, grid, grid, device=images.device))
+    return (images * F.interpolate(gains, size=(h, w), mode="bilinear", align_corners=False).to(images.dtype)).clamp(0, 1)

@@ -251,6 +251,20 @@ def test_probe_scores_landmarks_beside_both_baselines(trained, rendered_lift_fil
     assert image.shape[0] == rows * (256 + 2) + 2 and image.shape[1] > 256  # each a frame, then its heatmap, 2x
 
 
+def test_shading_changes_brightness_smoothly_and_differently_across_the_frame():
+    from landmark.warps import random_shading
+
+    torch.manual_seed(0)
+    grey = torch.full((8, 3, 128, 128), 0.5)
+    out = random_shading(grey, 0.3)
+    assert out.min() >= 0 and out.max() <= 1 and out.shape == grey.shape
+    assert torch.equal(out[:, 0], out[:, 1])  # brightness only: the same gain on every channel
+    gain = out[:, 0] / 0.5
+    left, right = gain[:, :, :32].mean((1, 2)), gain[:, :, -32:].mean((1, 2))
+    assert (left - right).abs().mean() > 0.05  # one side of a frame is brightened more than the other
+    assert (gain[:, :, 1:] - gain[:, :, :-1]).abs().max() < 0.05  # smooth: no step between neighbouring pixels
+
+
 def test_encoder_heatmaps_are_the_distributions_whose_means_are_its_codes(trained):
     enc = LandmarkEncoder.load(trained / "landmarks.ckpt")
     frames = torch.randint(0, 256, (3, 128, 128, 3), dtype=torch.uint8)

@@ -29,6 +29,7 @@ loss:
   stillness_std: 0.05     # spread below which a landmark counts as parked, normalised units (~3 px of 128)
 augment:
   jitter: [0.4, 0.4, 0.4, 0.3]   # brightness, contrast, saturation, hue (Dundar et al.)
+  shading: 0.0                   # smooth brightness field across the frame, log-gain std (warps.random_shading); 0: off
   tps_rotation: 0.39             # pi/8
   tps_scale: [1.05, 1.15]
   tps_translation: 0.156         # 10 px of 128 (normalised units: 2 = image width)
