@@ -128,7 +128,7 @@ def following_picture(encoder: LandmarkEncoder, frames: Frames, codes: np.ndarra
             continue
         index = index[np.linspace(0, len(index) - 1, min(columns, len(index))).round().astype(int)]
         rows.append(draw_landmarks(frames.images[index], codes[index].reshape(len(index), k, 2)))
-        rows.append(draw_heatmaps(frames.images[index], encoder.heatmaps(frames.images[index])[:, landmark].numpy()))
+        rows.append(draw_heatmaps(frames.images[index], encoder.heatmaps(frames.images[index])[:, landmark].cpu().numpy()))
     return grid(rows)
 
 
