@@ -286,6 +286,39 @@ def test_goal_trace_shows_the_proposals_and_the_value_pick_of_each_replanning(im
     assert "does not observe robot0_eef_pos" in capsys.readouterr().err
 
 
+def test_grasp_spots_measure_where_the_gripper_went_down_against_the_resting_object(image_iris, tmp_path, capsys):
+    from iris_vision.eval.grasp_spots import GRASP_HEIGHT, grasp_spot, object_starts
+    from iris_vision.scripts import grasp_spots as grasp_script
+
+    start = np.array([0.0, 0.0, 0.83])
+    above = np.array([[0.0, 0.0, 1.0], [0.02, 0.0, 0.95]])
+    down = np.array([[0.05, 0.03, 0.90], [0.03, 0.02, 0.85], [0.03, 0.04, start[2] + GRASP_HEIGHT + 0.01]])
+    distance, offset = grasp_spot(np.concatenate([above, down]), start)
+    assert distance == pytest.approx(np.hypot(0.03, 0.02)) and offset == pytest.approx([0.03, 0.02])  # only the low steps count
+    assert grasp_spot(above, start)[0] == float("inf")  # never low enough to grasp
+
+    # An evaluation directory as evaluate.py writes it, its traces then replaced by hand-made descents near
+    # the instances' real resting spots (the task's reset with each seed)
+    ckpt, _ = image_iris
+    out = tmp_path / "eval"
+    assert evaluate_script.main(["--ckpt", str(ckpt), "--episodes", "2", "--horizon", "2", "--workers", "0",
+                                 "--out", str(out), "--quiet"]) == 0
+    from iris_vision.algos import load_policy
+
+    starts = object_starts(load_policy(ckpt).env_args, [1000, 1001])
+    assert not np.allclose(starts[1000], starts[1001])  # each instance places the cube anew
+    key, _ = read_traces(out / "traces.npz")
+    np.savez_compressed(out / "traces.npz", key=np.array(key),
+                        ep_0=np.stack([starts[1000] + [0, 0, 0.2], starts[1000] + [0.005, 0, 0.01]]),  # 0.5 cm off
+                        ep_1=np.stack([starts[1001] + [0, 0, 0.2], starts[1001] + [0.03, 0, 0.01]]))   # 3 cm off
+    capsys.readouterr()
+    assert grasp_script.main([str(out)]) == 0
+    row = capsys.readouterr().out.splitlines()[-1]
+    assert row == f"| {out} | 2 | 0 | 50% | 50% | 100% | 0% | 3.0/0.0 |"
+    assert grasp_script.main([str(tmp_path)]) == 2  # no evaluation there
+    assert "no metrics.json" in capsys.readouterr().err
+
+
 def test_a_checkpoint_evaluated_in_another_observation_mode_is_a_clear_error(image_iris, tmp_path, capsys):
     from iris_vision.eval.config import EvaluationError
 

@@ -1,0 +1,101 @@
+"""Where a policy's gripper went down to grasp, against where the task's object rested: read from an
+evaluation's outputs (metrics.json and traces.npz, the end effector per step).
+
+A pick-and-place episode fails first at the grasp when the policy misreads where the object is. The
+object's resting position is the instance's (the environment reset with the episode's seed, as the
+evaluator reset it), so no rendering is needed and any finished evaluation can be read again.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from iris_vision.envs import make_env
+from iris_vision.envs.robosuite_tasks import TRACE_KEY
+from iris_vision.eval.config import EvaluationError
+from iris_vision.eval.evaluate import read_traces
+from iris_vision.eval.landmark_probe import OBJECT_KEYS
+
+GRASP_HEIGHT = 0.04  # m above the resting object's centre: low enough for the fingers to close on it
+WITHIN = (0.01, 0.02, 0.04)  # m: the shares of episodes reported
+
+
+@dataclass
+class GraspSpot:
+    seed: int
+    success: bool
+    distance: float  # m, horizontal: the gripper's closest to the object's resting spot at grasp height; inf: never that low
+    offset: np.ndarray  # (2,) x (depth), y of that closest approach, m (nan when never that low)
+
+
+def grasp_spot(trace: np.ndarray, start: np.ndarray) -> tuple[float, np.ndarray]:
+    """(distance, offset) for one episode's end-effector positions `trace` (T+1, 3) and the object's resting centre
+    `start` (3,)."""
+    low = trace[:, 2] < start[2] + GRASP_HEIGHT
+    if not low.any():
+        return float("inf"), np.full(2, np.nan)
+    offsets = trace[low, :2] - start[:2]
+    j = int(np.linalg.norm(offsets, axis=1).argmin())
+    return float(np.linalg.norm(offsets[j])), offsets[j]
+
+
+def object_starts(env_args: dict, seeds: list[int]) -> dict[int, np.ndarray]:
+    """{seed: the object's centre (3,) after the task's reset with that seed}."""
+    env = make_env(env_args)
+    try:
+        starts = {}
+        for seed in seeds:
+            obs = env.reset(seed=seed)
+            key = next((k for k in OBJECT_KEYS if k in obs), None)
+            if key is None:
+                raise EvaluationError(f"the task {env_args.get('env_name')} has none of {OBJECT_KEYS}: no object to grasp")
+            starts[seed] = np.asarray(obs[key], float)
+        return starts
+    finally:
+        env.close()
+
+
+def grasp_spots(eval_dir: str | os.PathLike, env_args: dict | None = None) -> list[GraspSpot]:
+    """One GraspSpot per episode of an evaluation directory (evaluate.py's --out, or a run's final/). The task
+    is the evaluated checkpoint's (metrics.json names it) unless `env_args` are given."""
+    d = Path(eval_dir)
+    for name in ("metrics.json", "traces.npz"):
+        if not (d / name).exists():
+            raise EvaluationError(f"{d}: no {name}; point at an evaluation's output (evaluate.py --out, a run's final/)")
+    metrics = json.loads((d / "metrics.json").read_text())
+    key, traces = read_traces(d / "traces.npz")
+    if key != TRACE_KEY:
+        raise EvaluationError(f"{d}/traces.npz traces {key!r}, not the end effector ({TRACE_KEY}): not a robot arm's task")
+    if env_args is None:
+        from iris_vision.eval.observer import load_source
+
+        env_args = load_source(metrics["checkpoint"]).env_args
+    episodes = metrics["per_episode"]
+    starts = object_starts(env_args, [e["seed"] for e in episodes])
+    spots = []
+    for e in episodes:
+        distance, offset = grasp_spot(traces[e["index"]], starts[e["seed"]])
+        spots.append(GraspSpot(e["seed"], bool(e["success"]), distance, offset))
+    return spots
+
+
+def format_grasp_spots(runs: dict[str, list[GraspSpot]]) -> str:
+    """A markdown table, one row per evaluation: the shares of episodes whose gripper came, at grasp height,
+    within each distance of the object's resting spot; those never that low; and, of the episodes that went
+    low but missed by more than 2 cm, the median miss along x (depth) and y."""
+    head = " | ".join(f"≤ {100 * w:.0f} cm" for w in WITHIN)
+    lines = [f"| evaluation | episodes | success % | {head} | never low | missed: median x / y (cm) |",
+             "|---|---|---|" + "---|" * len(WITHIN) + "---|---|"]
+    for name, spots in runs.items():
+        dist = np.array([s.distance for s in spots])
+        missed = [s.offset for s in spots if s.distance > WITHIN[1] and np.isfinite(s.distance)]
+        miss = "/".join(f"{v:.1f}" for v in 100 * np.median(np.abs(missed), 0)) if missed else "–"
+        shares = " | ".join(f"{np.mean(dist <= w):.0%}" for w in WITHIN)
+        lines.append(f"| {name} | {len(spots)} | {100 * np.mean([s.success for s in spots]):.0f} | {shares} | "
+                     f"{np.mean(np.isinf(dist)):.0%} | {miss} |")
+    return "\n".join(lines)
