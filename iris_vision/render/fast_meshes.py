@@ -231,11 +231,16 @@ def simplify_mesh(src: Path, dst: Path, quality: MeshQuality) -> int:
     return len(new_f)
 
 
+def cached_path(src: Path, quality: MeshQuality) -> Path:
+    """Where the simplified copy of `src` is cached: keyed by the source's bytes and every setting
+    that shapes the copy, so a changed tolerance, ladder or grid never reuses an old file."""
+    settings = (quality.max_error_mm, quality.min_faces, quality.percentile, quality.LADDER, quality.CLUSTER_MM, _CACHE_VERSION)
+    key = hashlib.sha1(src.read_bytes() + repr(settings).encode()).hexdigest()[:20]
+    return cache_dir() / f"{src.stem}-{key}.obj"
+
+
 def _cached_simplified(src: Path, quality: MeshQuality) -> Path:
-    key = hashlib.sha1(
-        src.read_bytes() + f"|{quality.max_error_mm}|{quality.min_faces}|{quality.percentile}|{_CACHE_VERSION}".encode()
-    ).hexdigest()[:20]
-    dst = cache_dir() / f"{src.stem}-{key}.obj"
+    dst = cached_path(src, quality)
     if not dst.exists():
         simplify_mesh(src, dst, quality)
     return dst
