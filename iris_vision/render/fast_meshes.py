@@ -32,18 +32,38 @@ _CACHE_VERSION = "5"
 @dataclass(frozen=True)
 class MeshQuality:
     """How far a simplified mesh may stray from the original: `percentile` % of its source vertices
-    stay within `max_error_mm` of the simplified surface (the maximum is ruled by a few stray
+    stay within `error_mm(mesh)` of the simplified surface (the maximum is ruled by a few stray
     vertices that no one sees). Each mesh gets the fewest triangles, among edge-collapse results at
     the `LADDER` fractions (of the mesh itself, and for open triangle soups also of copies welded on
     `CLUSTER_MM` grids), that keeps this. Measured: the arm links lose little at 5 %; the pedestal,
-    a soup, needs welding. Meshes of at most `min_faces` triangles are left alone."""
+    a soup, needs welding. Meshes of at most `min_faces` triangles are left alone.
+
+    `error_scale` multiplies `max_error_mm` for the meshes whose file path matches a pattern
+    (`Path.match`, from the right; the first match counts). `frontview_framed` zooms onto the
+    workspace, where the Panda's glossy white shoulder, wrist and hand shift their highlights at
+    2 mm: its frames fell to PSNR 31 dB against full meshes. Those meshes get a quarter of the
+    tolerance (+9k triangles), and the black pedestal, mostly behind the table, 1.5 times it (-4k).
+    Fitted mesh group by mesh group on scripted Lift and Can states so that both front cameras
+    stay >= 35 dB (benchmarks/bench_mesh_psnr.py; docs/results.md, Rendering)."""
 
     max_error_mm: float = 2.0
     min_faces: int = 400
     percentile: float = 95.0
+    error_scale: tuple[tuple[str, float], ...] = (
+        ("panda/obj_meshes/link1_vis/*", 0.25),
+        ("panda/obj_meshes/link5_vis/*", 0.25),
+        ("panda/obj_meshes/link6_vis/link6_vis_16.obj", 0.25),  # the link's body; its small parts lose nothing at 2 mm
+        ("panda_gripper/hand_vis.stl", 0.25),
+        ("panda_gripper/finger_vis.stl", 0.25),
+        ("rethink_mount/pedestal.stl", 1.5),
+    )
 
     LADDER = (0.03, 0.05, 0.08, 0.12, 0.2, 0.3, 0.5, 1.0)
     CLUSTER_MM = (2.0, 4.0, 6.0)
+
+    def error_mm(self, mesh: Path) -> float:
+        """The tolerance for the mesh file `mesh`: `max_error_mm`, times its `error_scale` factor if one matches."""
+        return self.max_error_mm * next((f for pattern, f in self.error_scale if mesh.match(pattern)), 1.0)
 
 
 def cache_dir() -> Path:
@@ -213,7 +233,7 @@ def simplify_mesh(src: Path, dst: Path, quality: MeshQuality) -> int:
                     candidates.append((np.asarray(v, np.float64), np.asarray(f, np.int64)))
         # Fewest triangles first; the first within tolerance wins.
         for v, f in sorted(candidates, key=lambda c: len(c[1])):
-            if surface_deviation(uniq, v, f, quality.percentile) * 1000 <= quality.max_error_mm:
+            if surface_deviation(uniq, v, f, quality.percentile) * 1000 <= quality.error_mm(src):
                 new_v, new_f = v, f
                 break
 
@@ -233,8 +253,8 @@ def simplify_mesh(src: Path, dst: Path, quality: MeshQuality) -> int:
 
 def cached_path(src: Path, quality: MeshQuality) -> Path:
     """Where the simplified copy of `src` is cached: keyed by the source's bytes and every setting
-    that shapes the copy, so a changed tolerance, ladder or grid never reuses an old file."""
-    settings = (quality.max_error_mm, quality.min_faces, quality.percentile, quality.LADDER, quality.CLUSTER_MM, _CACHE_VERSION)
+    that shapes the copy for this mesh, so a changed tolerance, ladder or grid never reuses an old file."""
+    settings = (quality.error_mm(src), quality.min_faces, quality.percentile, quality.LADDER, quality.CLUSTER_MM, _CACHE_VERSION)
     key = hashlib.sha1(src.read_bytes() + repr(settings).encode()).hexdigest()[:20]
     return cache_dir() / f"{src.stem}-{key}.obj"
 
