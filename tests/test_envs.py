@@ -5,7 +5,9 @@ import pytest
 
 from iris_vision.envs.robosuite_env import RobosuiteEnv
 from iris_vision.envs.robosuite_tasks import env_args_from_json, env_args_to_json, make_env_args
-from iris_vision.render.renderer import NOISE_THRESHOLD, RenderSpec, frame_noise
+from iris_vision.render.cameras import FRAMED_CAMERA, with_camera
+from iris_vision.render.fast_meshes import MeshQuality, cached_path
+from iris_vision.render.renderer import NOISE_THRESHOLD, RenderSpec, SceneRenderer, frame_noise
 
 
 def robosuite_camera_frame(env: RobosuiteEnv, spec: RenderSpec) -> np.ndarray:
@@ -80,21 +82,41 @@ def test_replayed_frame_equals_live_frame(lift_env_args):
     fresh.close()
 
 
+@pytest.mark.parametrize("camera", ["frontview", FRAMED_CAMERA])  # framed: zoomed in, it showed what frontview hid
 @pytest.mark.parametrize("task", ["lift", "can"])  # Can: MuJoCo .msh object meshes, a textured can kept as it is
-def test_simplified_meshes_are_indistinguishable(task):
-    env = RobosuiteEnv(make_env_args(task), render=RenderSpec(fast=False))
+def test_simplified_meshes_are_indistinguishable(task, camera):
+    """PSNR >= 35 dB against full meshes at the reset state and after random actions have moved the arm."""
+    env = RobosuiteEnv(make_env_args(task), render=RenderSpec(camera=camera, fast=False))
     env.reset(seed=2)
-    full = env.render().astype(np.float64)
-    from iris_vision.render.renderer import SceneRenderer
-
-    fast = SceneRenderer(env.model_xml(), RenderSpec(fast=True))
-    fast.sync(env.env.sim.model._model, env.env.sim.data._data)
-    frame = fast.render().astype(np.float64)
-    psnr = 10 * np.log10(255**2 / ((frame - full) ** 2).mean())
-    assert psnr >= 35.0
+    fast = SceneRenderer(with_camera(env.model_xml(), env.env_args["env_name"], camera), RenderSpec(camera=camera))
+    rng = np.random.default_rng(0)
+    for steps in (0, 15):
+        for _ in range(steps):
+            env.step(rng.uniform(-1, 1, env.action_dim))
+        full = env.render().astype(np.float64)
+        fast.sync(env.env.sim.model._model, env.env.sim.data._data)
+        frame = fast.render().astype(np.float64)
+        psnr = 10 * np.log10(255**2 / ((frame - full) ** 2).mean())
+        assert psnr >= 35.0, (steps, psnr)
     assert fast.model.mesh_facenum.sum() < 0.5 * env._renderer.model.mesh_facenum.sum()
     fast.close()
     env.close()
+
+
+def test_simplified_mesh_cache_is_keyed_by_each_meshs_budget(tmp_path, monkeypatch):
+    """A cached copy is reused only when every setting that shapes it is the same (cache_dir is per machine)."""
+    monkeypatch.setenv("IRIS_VISION_CACHE", str(tmp_path / "cache"))
+    wrist, other = tmp_path / "panda/obj_meshes/link5_vis/part.obj", tmp_path / "elsewhere/part.obj"
+    for path in (wrist, other):
+        path.parent.mkdir(parents=True)
+        path.write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n")
+    default = cached_path(other, MeshQuality())
+    assert cached_path(other, MeshQuality(max_error_mm=1.0)) != default
+    assert cached_path(other, MeshQuality(min_faces=100)) != default
+    assert cached_path(other, MeshQuality(error_scale=())) == default  # no factor matches it: its budget is unchanged
+    assert cached_path(wrist, MeshQuality(error_scale=())) != cached_path(wrist, MeshQuality())
+    monkeypatch.setattr(MeshQuality, "LADDER", (0.5, 1.0))
+    assert cached_path(other, MeshQuality()) != default
 
 
 def test_robomimic_1_4_era_env_args_still_build(caplog):
