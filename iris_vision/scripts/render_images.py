@@ -35,7 +35,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--backend", default="auto", choices=["auto", "egl", "osmesa"])
     p.add_argument("--full-meshes", action="store_true", help="render the original visual meshes (slower; no simplification)")
     p.add_argument("--max-error-mm", type=float, default=2.0,
-                   help="how far (95th percentile, mm) a simplified visual mesh may stray from the original")
+                   help="how far (95th percentile, mm) a simplified visual mesh may stray from the original, "
+                        "scaled per mesh: the Panda's shoulder, wrist and hand 1/4 of it, the pedestal 1.5x")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     args = p.parse_args(argv)
 
