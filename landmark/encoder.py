@@ -23,11 +23,13 @@ class LandmarkEncoder(nn.Module):
     returns (B, 2K) float32 [x0, y0, x1, y1, ...] in [-1, 1] on the encoder's device.
     """
 
-    def __init__(self, cfg: ModelConfig, camera: str, checkpoint: str | None = None, sha256: str | None = None):
+    def __init__(self, cfg: ModelConfig, camera: str, checkpoint: str | None = None, sha256: str | None = None,
+                 frames_made: dict | None = None):
         super().__init__()
         self.cfg = cfg
         self.pose = PoseEncoder(cfg)
         self.camera = camera
+        self.frames_made = frames_made  # how its training frames were rendered (None: the file did not say)
         self.checkpoint = checkpoint
         self.sha256 = sha256
         self.eval()
@@ -49,7 +51,7 @@ class LandmarkEncoder(nn.Module):
             raise CheckpointError(path, "not a landmark checkpoint (no hyper_parameters.model)",
                                   "pass the landmarks.ckpt written by scripts/pretrain_landmarks.py")
         hp = ckpt["hyper_parameters"]
-        enc = cls(ModelConfig(**hp["model"]), hp["camera"], str(path), file_sha256(path))
+        enc = cls(ModelConfig(**hp["model"]), hp["camera"], str(path), file_sha256(path), hp.get("frames_made"))
         prefix = "model.pose."
         enc.pose.load_state_dict({k[len(prefix):]: v for k, v in ckpt["state_dict"].items() if k.startswith(prefix)})
         return enc.to(device).eval()

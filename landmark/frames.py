@@ -6,6 +6,7 @@ Only what landmark training needs: `data/demo_<i>/obs/<camera>_image` (N, H, W, 
 
 from __future__ import annotations
 
+import json
 import os
 from collections.abc import Collection
 from dataclasses import dataclass
@@ -36,6 +37,22 @@ def only_camera(path: str | os.PathLike) -> str:
                            "render one camera with scripts/render_images.py, or name it with --set data.camera=NAME",
                            demo=names[0], key="obs")
     return cameras[0]
+
+
+def frames_made(path: str | os.PathLike) -> dict | None:
+    """How the file's frames were rendered, as it records it (`data.attrs["render_spec"]`, JSON, written by
+    iris_vision's render_images.py), or None for a file that does not say. Opaque here: a landmark checkpoint
+    keeps it so that frames rendered for the encoder later can be made the same way."""
+    with _open(Path(path)) as f:
+        made = f["data"].attrs.get("render_spec") if "data" in f else None
+    if made is None:
+        return None
+    try:
+        made = json.loads(made)
+    except (TypeError, json.JSONDecodeError):
+        raise DatasetError(path, "data.attrs['render_spec'] is not JSON", "re-render the frames with scripts/render_images.py",
+                           key="render_spec") from None
+    return made if isinstance(made, dict) else None
 
 
 def _open(path: Path) -> h5py.File:

@@ -22,7 +22,9 @@ def to_float(frames: torch.Tensor, channels_last: bool) -> torch.Tensor:
 
 
 class LandmarkModule(L.LightningModule):
-    def __init__(self, model: dict, loss: dict, augment: dict, optim: dict, camera: str, channels_last: bool = True):
+    def __init__(self, model: dict, loss: dict, augment: dict, optim: dict, camera: str, channels_last: bool = True,
+                 frames_made: dict | None = None):
+        """`frames_made`: how the training frames were rendered (landmark.frames.frames_made), kept in the checkpoint."""
         super().__init__()
         self.save_hyperparameters()
         self.model = LandmarkAutoencoder(ModelConfig(**model))

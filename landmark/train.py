@@ -18,7 +18,7 @@ from landmark.callbacks import LandmarkPictures
 from landmark.checkpoints import AtomicWeightsOnlyCheckpointIO, CheckpointError, load_checkpoint
 from landmark.datamodule import LandmarkDataModule
 from landmark.distributed import is_ddp_worker
-from landmark.frames import only_camera, split_demos
+from landmark.frames import frames_made, only_camera, split_demos
 from landmark.model import ModelConfig
 from landmark.module import LandmarkModule
 from landmark.progress import lightning_progress
@@ -31,7 +31,7 @@ def build(cfg: dict, dataset: str | os.PathLike, progress: bool = True) -> tuple
                             valid_key=d["valid_key"], batch_size=d["batch_size"], other_demo_prob=d["other_demo_prob"],
                             gap=tuple(d["gap"]), valid_frames=d["valid_frames"], progress=progress)
     module = LandmarkModule(model={**cfg["model"], "image_size": d["image_size"]}, loss=cfg["loss"], augment=cfg["augment"],
-                            optim=cfg["optim"], camera=camera, channels_last=t["channels_last"])
+                            optim=cfg["optim"], camera=camera, channels_last=t["channels_last"], frames_made=frames_made(dataset))
     if t["compile"]:
         module.model.compile()  # in place: state_dict keys unchanged
     return module, dm

@@ -119,6 +119,17 @@ def test_simplified_mesh_cache_is_keyed_by_each_meshs_budget(tmp_path, monkeypat
     assert cached_path(other, MeshQuality()) != default
 
 
+def test_a_render_spec_recorded_before_mesh_detail_renders_uniform_meshes_as_it_did():
+    """Files and checkpoints written before per-mesh tolerances keep their frames: their spec reads as uniform."""
+    old = {"camera": "frontview_framed", "size": 128, "fast": True, "max_error_mm": 2.0, "min_faces": 400}
+    assert RenderSpec.from_stored(old).mesh_detail == "uniform" and RenderSpec().mesh_detail == "scaled"
+    assert RenderSpec.from_stored(old).quality.error_scale == ()  # every mesh at max_error_mm, as before
+    assert RenderSpec.from_stored(RenderSpec().to_dict()) == RenderSpec()  # a new file's record, read back
+    assert RenderSpec.from_stored({**old, "later_key": 1}).camera == "frontview_framed"  # keys it does not know: left out
+    with pytest.raises(ValueError, match="mesh_detail 'fine': choose one of scaled, uniform"):
+        RenderSpec(mesh_detail="fine")
+
+
 def test_robomimic_1_4_era_env_args_still_build(caplog):
     """robomimic's released datasets were written with robosuite 1.4: a part-controller config and
     keys robosuite 1.5 may not know."""

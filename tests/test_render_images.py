@@ -143,6 +143,11 @@ def test_landmark_ckpt_picks_its_camera_and_size(random_lift_file, tmp_path, cap
     assert pretrain_landmarks.main(["--dataset", str(frames), "--out", str(tmp_path / "lm"), "--quiet",
                                     *[f for item in tiny for f in ("--set", item)]]) == 0
     ckpt = str(tmp_path / "lm" / "landmarks.ckpt")
+    from landmark import LandmarkEncoder
+
+    with h5py.File(frames, "r") as f:  # the checkpoint keeps how its training frames were made
+        assert LandmarkEncoder.load(ckpt).frames_made == json.loads(f["data"].attrs["render_spec"])
+    assert LandmarkEncoder.load(ckpt).frames_made["mesh_detail"] == "scaled"
     out = tmp_path / "again.hdf5"
     assert render_images.main(["--dataset", str(random_lift_file), "--out", str(out), "--landmark-ckpt", ckpt,
                                "--workers", "1", "--quiet"]) == 0
@@ -153,6 +158,9 @@ def test_landmark_ckpt_picks_its_camera_and_size(random_lift_file, tmp_path, cap
                                "--size", "128", "--quiet"]) == 2
     assert "drop --camera/--size" in capsys.readouterr().err
     assert not (tmp_path / "x.hdf5").exists()
+    assert render_images.main(["--dataset", str(random_lift_file), "--out", str(tmp_path / "x.hdf5"), "--landmark-ckpt", ckpt,
+                               "--mesh-detail", "uniform", "--quiet"]) == 2  # its frames were made with scaled meshes
+    assert "frames of scaled mesh detail" in capsys.readouterr().err
 
 
 # --- workers that die, parents that die -----------------------------------------------------------

@@ -1,7 +1,7 @@
 # Lift from images (Table I, docs/results.md), small enough for this 2-core CPU: IRIS, BC-RNN and
 # IRIS-no-Q on 16 landmarks (32-D) of live-rendered 128x128 frontview_framed frames, 3 seeds. Needs the
 # landmarks stored in the data (the shipped encoder results/landmarks/lift.ckpt):
-#   python scripts/render_images.py --dataset data/lift.hdf5 --out data/lift_framed.hdf5 --camera frontview_framed
+#   python scripts/render_images.py --dataset data/lift.hdf5 --out data/lift_framed.hdf5 --landmark-ckpt results/landmarks/lift.ckpt
 #   python scripts/encode_landmarks.py --ckpt results/landmarks/lift.ckpt --dataset data/lift_framed.hdf5 --out data/lift_framed_landmarks.hdf5
 #   python scripts/run_experiment.py --config configs/experiments/lift_small.yaml
 # With proprioception: --set obs=image_proprio --set "algos=[iris,bc_rnn]" --out runs/experiments/lift_small_proprio

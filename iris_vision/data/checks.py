@@ -111,7 +111,7 @@ def _render_state(path: str, env_args: dict, demo: str, model_file: str, states:
     """A frame of a demo's first state (in a worker process): errors in its env_args or model are DatasetErrors."""
     from iris_vision.render.renderer import RenderSpec
 
-    env = env_for_file(path, env_args, render=RenderSpec(**spec))
+    env = env_for_file(path, env_args, render=RenderSpec.from_stored(spec))
     try:
         load_demo_model(env, path, demo, model_file, states)
         env.set_state(states[0])
@@ -153,7 +153,7 @@ def check_frames_upright(path: str | os.PathLike, camera: str) -> None:
     if stored.dtype != np.uint8 or stored.ndim != 3 or stored.shape[0] != stored.shape[1]:
         return
     # As the frames were made (render_images.py records how), so that an upright frame matches closely.
-    spec = {**{k: v for k, v in made.items() if k in ("fast", "max_error_mm", "min_faces")},
+    spec = {**{k: v for k, v in made.items() if k in ("fast", "max_error_mm", "min_faces", "mesh_detail")},
             "camera": camera, "size": int(stored.shape[0])}
     # In a process of its own, as every render here is: a GL context in this process would stay for
     # its life (the renderer keeps one per process), and torch's triton, imported after one, crashes.

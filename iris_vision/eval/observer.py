@@ -75,8 +75,8 @@ class Observer:
         self.landmark_cols = spec.columns(LANDMARK_KEY) if self.image else None
         self.encoder = None
         # Frames as the training frames were made (the dataset's render_spec, kept in the checkpoint),
-        # unless the config says otherwise; RenderSpec's defaults for checkpoints that lack it.
-        made = {k: v for k, v in (getattr(spec, "render_spec", None) or {}).items() if k in RenderSpec.__dataclass_fields__}
+        # unless the config says otherwise (RenderSpec.from_stored: a spec recorded before mesh_detail is uniform).
+        made = getattr(spec, "render_spec", None) or {}
         asked = {k: v for k, v in (("fast", cfg.fast_render), ("max_error_mm", cfg.max_error_mm)) if v is not None}
         if self.image:
             self.encoder = policy.encoder
@@ -84,7 +84,7 @@ class Observer:
             if (spec.camera or camera) != camera or (spec.image_size or size) != size:
                 raise EvaluationError(f"the policy was trained on {spec.camera} {spec.image_size}px frames but its "
                                       f"landmark encoder {self.encoder.checkpoint} reads {camera} {size}px")
-            self.render = RenderSpec(**{**made, **asked, "camera": camera, "size": size})
+            self.render = RenderSpec.from_stored({**made, **asked, "camera": camera, "size": size})
         else:  # frames only for videos
             self.render = RenderSpec(**asked)
 

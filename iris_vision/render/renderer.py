@@ -31,22 +31,43 @@ _MAX_GEOM = 10000
 NOISE_THRESHOLD = 40.0
 
 
+MESH_DETAILS = ("scaled", "uniform")
+
+
 @dataclass(frozen=True)
 class RenderSpec:
-    """What a frame is: camera, square size, and whether visual meshes are simplified."""
+    """What a frame is: camera, square size, and whether (and how) visual meshes are simplified.
+
+    `mesh_detail`: "scaled" gives the meshes MeshQuality's per-mesh tolerances (both front cameras
+    >= 35 dB against full meshes); "uniform" gives every mesh `max_error_mm`, as all frames were made
+    before the scaled tolerances existed. A stored spec without the key is such a one (from_stored),
+    so old files and checkpoints keep rendering the frames they were made and trained with."""
 
     camera: str = "frontview"
     size: int = 128
     fast: bool = True
     max_error_mm: float = 2.0
     min_faces: int = 400
+    mesh_detail: str = "scaled"
+
+    def __post_init__(self) -> None:
+        if self.mesh_detail not in MESH_DETAILS:
+            raise ValueError(f"mesh_detail {self.mesh_detail!r}: choose one of {', '.join(MESH_DETAILS)}")
+
+    @classmethod
+    def from_stored(cls, stored: dict) -> RenderSpec:
+        """The spec a dataset or checkpoint recorded (render_images.py writes it); keys it does not know are left out."""
+        known = {k: v for k, v in stored.items() if k in cls.__dataclass_fields__}
+        return cls(**{"mesh_detail": "uniform", **known})
 
     @property
     def quality(self) -> MeshQuality:
+        if self.mesh_detail == "uniform":
+            return MeshQuality(self.max_error_mm, self.min_faces, error_scale=())
         return MeshQuality(self.max_error_mm, self.min_faces)
 
     def to_dict(self) -> dict:
-        return {k: getattr(self, k) for k in ("camera", "size", "fast", "max_error_mm", "min_faces")}
+        return {k: getattr(self, k) for k in ("camera", "size", "fast", "max_error_mm", "min_faces", "mesh_detail")}
 
 
 class CorruptFrameError(RuntimeError):

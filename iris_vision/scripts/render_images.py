@@ -2,8 +2,8 @@
 """Render camera frames for every state of a robomimic-layout dataset.
 
     python scripts/render_images.py --dataset IN.hdf5 --out OUT.hdf5 [--camera frontview] [--size 128]
-        [--landmark-ckpt C] (camera and size of the frames landmark checkpoint C was trained on)
-        [--workers N] [--backend auto|egl|osmesa] [--full-meshes] [--max-error-mm 2.0]
+        [--landmark-ckpt C] (camera, size and mesh detail of the frames landmark checkpoint C was trained on)
+        [--workers N] [--backend auto|egl|osmesa] [--full-meshes] [--max-error-mm 2.0] [--mesh-detail scaled|uniform]
 
 Writes obs/<camera>_image (N, size, size, 3) uint8, upright (and next_obs/... where IN has next_obs),
 plus everything else of IN, to OUT. IN is never modified. Rerun the same command to resume. A
@@ -30,13 +30,16 @@ def main(argv: list[str] | None = None) -> int:
                    help="camera (default frontview; frontview_framed: looks down 30 degrees at the gripper's work area)")
     p.add_argument("--size", type=int, default=None, help="frame side in pixels (default 128)")
     p.add_argument("--landmark-ckpt", default=None,
-                   help="render what this landmark checkpoint reads: its camera and size")
+                   help="render what this landmark checkpoint reads: its camera, size and mesh detail")
     p.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="render processes (default: one per core)")
     p.add_argument("--backend", default="auto", choices=["auto", "egl", "osmesa"])
     p.add_argument("--full-meshes", action="store_true", help="render the original visual meshes (slower; no simplification)")
     p.add_argument("--max-error-mm", type=float, default=2.0,
-                   help="how far (95th percentile, mm) a simplified visual mesh may stray from the original, "
-                        "scaled per mesh: the Panda's shoulder, wrist and hand 1/4 of it, the pedestal 1.5x")
+                   help="how far (95th percentile, mm) a simplified visual mesh may stray from the original")
+    p.add_argument("--mesh-detail", default=None, choices=["scaled", "uniform"],
+                   help="scaled (default): --max-error-mm per mesh, the Panda's shoulder, wrist and hand 1/4 of it, the "
+                        "pedestal 1.5x (>= 35 dB on both front cameras); uniform: the same for every mesh, as frames "
+                        "were made before (the shipped encoders' training frames)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     args = p.parse_args(argv)
 
@@ -63,12 +66,18 @@ def main(argv: list[str] | None = None) -> int:
             encoder = LandmarkEncoder.load(args.landmark_ckpt)
         except (OSError, ValueError) as e:
             return fail(e)
-        if (args.camera or encoder.camera) != encoder.camera or (args.size or encoder.image_size) != encoder.image_size:
-            return fail(f"--landmark-ckpt {args.landmark_ckpt} reads {encoder.camera} {encoder.image_size}px frames, "
-                        f"but --camera {camera} --size {size} was asked; fix: drop --camera/--size")
-        camera, size = encoder.camera, int(encoder.image_size)
-    spec = RenderSpec(camera=camera, size=size, fast=not args.full_meshes,
-                      max_error_mm=args.max_error_mm)
+        # A checkpoint that does not say how its frames were made predates mesh_detail: uniform (RenderSpec.from_stored)
+        made = RenderSpec.from_stored(encoder.frames_made or {}).mesh_detail
+        if ((args.camera or encoder.camera) != encoder.camera or (args.size or encoder.image_size) != encoder.image_size
+                or (args.mesh_detail or made) != made):
+            return fail(f"--landmark-ckpt {args.landmark_ckpt} reads {encoder.camera} {encoder.image_size}px frames of "
+                        f"{made} mesh detail, but --camera {camera} --size {size} --mesh-detail {args.mesh_detail} was asked; "
+                        "fix: drop --camera/--size/--mesh-detail")
+        camera, size, mesh_detail = encoder.camera, int(encoder.image_size), made
+    else:
+        mesh_detail = args.mesh_detail or "scaled"
+    spec = RenderSpec(camera=camera, size=size, fast=not args.full_meshes, max_error_mm=args.max_error_mm,
+                      mesh_detail=mesh_detail)
     from iris_vision.workers import WorkerError
 
     try:
