@@ -6,8 +6,8 @@
 
 States: `--states` evenly spaced states of each of the first `--demos` successful scripted demos
 (collect's attempts from `--seed`). Each state is rendered three ways: full meshes; `uniform`,
-every mesh simplified to `--max-error-mm` (MeshQuality without its `error_scale` factors: the
-budgets before they were added); and `scaled`, the renderer's default. Printed per task and camera: PSNR
+every mesh simplified to `--max-error-mm` (`RenderSpec.mesh_detail: uniform`, the budgets before
+per-mesh factors were added); and `scaled`, the renderer's default. Printed per task and camera: PSNR
 of each simplified frame against the full one (min / mean over the states), the drawn visual
 triangles, and milliseconds of CPU per frame (`render()` alone, process CPU time, which counts
 llvmpipe's threads and stays meaningful on a loaded machine) over `--timing-frames` frames, the
@@ -34,7 +34,6 @@ import mujoco  # noqa: E402
 from iris_vision.demos.collect import CollectSpec, run_attempt  # noqa: E402
 from iris_vision.envs.robosuite_env import RobosuiteEnv  # noqa: E402
 from iris_vision.render.cameras import with_camera  # noqa: E402
-from iris_vision.render.fast_meshes import MeshQuality, simplify_model_xml  # noqa: E402
 from iris_vision.render.renderer import GEOM_GROUPS, RenderSpec, SceneRenderer  # noqa: E402
 
 
@@ -67,10 +66,9 @@ def measure(env: RobosuiteEnv, states: list, camera: str, max_error_mm: float, t
         raise ValueError("the demos' states belong to different models; this benchmark renders one model per task")
     env.reset_to(*states[0])
     xml = with_camera(env.model_xml(), env.env_args["env_name"], camera)
-    uniform_xml = simplify_model_xml(xml, MeshQuality(max_error_mm, error_scale=()))
     renderers = {
         "full": SceneRenderer(xml, RenderSpec(camera=camera, fast=False)),
-        "uniform": SceneRenderer(uniform_xml, RenderSpec(camera=camera, fast=False)),  # already simplified
+        "uniform": SceneRenderer(xml, RenderSpec(camera=camera, max_error_mm=max_error_mm, mesh_detail="uniform")),
         "scaled": SceneRenderer(xml, RenderSpec(camera=camera, max_error_mm=max_error_mm)),
     }
 
