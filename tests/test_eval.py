@@ -319,6 +319,34 @@ def test_grasp_spots_measure_where_the_gripper_went_down_against_the_resting_obj
     assert "no metrics.json" in capsys.readouterr().err
 
 
+def test_goal_samples_sets_how_many_goals_iris_picks_among_when_acting(image_iris, lines_policy, tmp_path, capsys):
+    import torch
+    import yaml
+
+    from iris_vision.algos import load_policy
+    from iris_vision.eval.config import EvaluationError
+    from iris_vision.eval.observer import with_goal_samples
+
+    ckpt, _ = image_iris
+    policy = with_goal_samples(load_policy(ckpt), 3)
+    policy.reset()
+    policy.select_action({"landmarks": np.zeros((2, 32), np.float32)})
+    candidates, values = policy.last_proposal
+    assert candidates.shape[:2] == (2, 3) and values.shape == (2, 3)
+    assert torch.equal(candidates[torch.arange(2), values.argmax(1)], policy._goal)  # the value picks among the 3
+    out = tmp_path / "eval"
+    assert evaluate_script.main(["--ckpt", str(ckpt), "--episodes", "1", "--horizon", "2", "--workers", "1", "--quiet",
+                                 "--set", "goal_samples=3", "--out", str(out)]) == 0  # in a worker process too
+    assert yaml.safe_load((out / "eval_config.yaml").read_text())["goal_samples"] == 3
+    with pytest.raises(EvaluationError, match="only IRIS with its value"):
+        with_goal_samples(load_policy(lines_policy), 3)  # BC proposes no goals
+    with pytest.raises(EvaluationError, match="at least 1"):
+        with_goal_samples(load_policy(ckpt), 0)
+    assert evaluate_script.main(["--ckpt", str(lines_policy), "--episodes", "1", "--set", "goal_samples=3",
+                                 "--out", str(tmp_path / "bc")]) == 2
+    assert "fix: leave goal_samples at null" in capsys.readouterr().err
+
+
 def test_a_checkpoint_evaluated_in_another_observation_mode_is_a_clear_error(image_iris, tmp_path, capsys):
     from iris_vision.eval.config import EvaluationError
 

@@ -42,6 +42,7 @@ class EvalConfig:
     out: str | None = None  # where videos go (the caller writes metrics.json)
     fast_render: bool | None = _PROTOCOL["fast_render"]  # None: as the training frames were rendered (their render_spec)
     max_error_mm: float | None = _PROTOCOL["max_error_mm"]
+    goal_samples: int | None = _PROTOCOL["goal_samples"]  # IRIS's M at acting time; None: the checkpoint's algo.goal.num_samples
     precision: str = _PROTOCOL["precision"]  # "bf16": the landmark encoder and the policy run under bf16 autocast
     obs: str | None = None  # the observation mode the policy must have been trained with; None: whatever its checkpoint says
     backend: str = "auto"  # OpenGL backend: auto, egl, osmesa

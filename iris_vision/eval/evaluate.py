@@ -20,7 +20,7 @@ from iris_common.files import atomic_output
 from iris_vision import envs, interrupts
 from iris_vision.eval.config import EvalConfig, run_horizon, selection_config
 from iris_vision.eval.metrics import EpisodeResult, summarize
-from iris_vision.eval.observer import PolicySource, check_obs_mode, load_source
+from iris_vision.eval.observer import PolicySource, check_obs_mode, load_source, with_goal_samples
 from iris_vision.eval.pool import run_pool
 from iris_vision.eval.rollout import PHASES, GroupResult, Runner
 from iris_vision.eval.video import contact_sheet
@@ -69,7 +69,7 @@ def evaluate(source: PolicySource, cfg: EvalConfig | None = None, env_args: dict
     """Evaluate a checkpoint (or a policy factory) on episodes seed .. seed + episodes - 1."""
     cfg = cfg or EvalConfig()
     backend = select_backend(cfg.backend)  # probed once here; workers reuse it
-    policy = load_source(source)  # early, clear errors (and the env_args and spec) before any worker starts
+    policy = with_goal_samples(load_source(source), cfg.goal_samples)  # early, clear errors before any worker starts
     check_obs_mode(policy.spec, cfg.obs, str(source) if not callable(source) else "the policy")
     env_args = env_args or policy.env_args
     horizon = run_horizon(cfg, env_args)

@@ -35,6 +35,21 @@ def load_source(source: PolicySource):
     return load_policy(path)
 
 
+def with_goal_samples(policy, m: int | None):
+    """`policy` proposing `m` goals per re-plan (IRIS's M, among which its value picks) instead of its trained
+    config's algo.goal.num_samples; unchanged for None. M is read only when acting, so no retraining."""
+    if m is None:
+        return policy
+    if not (getattr(policy, "goal_vae", False) and getattr(policy, "use_value", False)):
+        name = getattr(policy, "algo_name", type(policy).__name__)
+        raise EvaluationError(f"goal_samples {m}: only IRIS with its value (algo iris) picks among proposed goals, "
+                              f"and this policy is {name}; fix: leave goal_samples at null")
+    if isinstance(m, bool) or not isinstance(m, int) or m < 1:
+        raise EvaluationError(f"goal_samples {m!r}: must be a whole number, at least 1; fix: --set goal_samples=5, or null")
+    policy.cfg["goal"]["num_samples"] = m
+    return policy
+
+
 def check_obs_mode(spec, expected: str | None, where: str = "the policy") -> str:
     """The policy's observation mode, after refusing one this evaluator does not know or one other
     than `expected`: a policy acts only on the inputs it was trained on (an image policy's 32

@@ -24,7 +24,7 @@ from iris_vision import envs
 from iris_vision.data.observations import LANDMARK_KEY
 from iris_vision.eval.config import EvalConfig
 from iris_vision.eval.metrics import EpisodeResult
-from iris_vision.eval.observer import Observer, PolicySource, current_goal, load_source
+from iris_vision.eval.observer import Observer, PolicySource, current_goal, load_source, with_goal_samples
 from iris_vision.eval.video import annotate, caption, thumbnails, write_mp4
 
 PROGRESS_EVERY = 50  # steps between progress messages from a worker (the hang timeout's heartbeat)
@@ -197,7 +197,7 @@ class Runner:
     """One process's policy, observer and environments (built once, rebuilt after an episode error)."""
 
     def __init__(self, source: PolicySource, env_args: dict, cfg: EvalConfig, horizon: int):
-        self.policy = load_source(source)
+        self.policy = with_goal_samples(load_source(source), cfg.goal_samples)
         self.observer = Observer(self.policy, cfg)
         self.env_args = env_args
         self.settings = RolloutSettings(horizon, frozenset(range(cfg.video)), str(Path(cfg.out) / "videos") if cfg.out else None,
