@@ -10,7 +10,8 @@ policies (trained with --obs image, image_proprio or image_relative) render ever
 encode it with their landmark encoder; image_proprio and image_relative ones also read the robot's
 eef pose and gripper from the simulator. Each checkpoint records its observation mode; with --obs, one trained in another mode
 is an error. `--set goal_samples=M` has an IRIS policy propose M goals per re-plan (its value picks
-one) instead of its training config's algo.goal.num_samples. Writes DIR/metrics.json (success_rate, mean_success_length, task_return, episodes,
+one) instead of its training config's algo.goal.num_samples.
+Writes DIR/metrics.json (success_rate, mean_success_length, task_return, episodes,
 errors, wall_s, env_steps_per_s, per_episode), DIR/eval_config.yaml, DIR/traces.npz (positions
 per step), and with --video K: DIR/videos/episode_<i>.mp4 and DIR/contact_sheet.png.
 DIR defaults to <ckpt stem>_eval beside the checkpoint; with several checkpoints, --out DIR
