@@ -153,8 +153,7 @@ def check_frames_upright(path: str | os.PathLike, camera: str) -> None:
     if stored.dtype != np.uint8 or stored.ndim != 3 or stored.shape[0] != stored.shape[1]:
         return
     # As the frames were made (render_images.py records how), so that an upright frame matches closely.
-    spec = {**{k: v for k, v in made.items() if k in ("fast", "max_error_mm", "min_faces", "mesh_detail")},
-            "camera": camera, "size": int(stored.shape[0])}
+    spec = {**made, "camera": camera, "size": int(stored.shape[0])}  # RenderSpec.from_stored drops keys it does not know
     # In a process of its own, as every render here is: a GL context in this process would stay for
     # its life (the renderer keeps one per process), and torch's triton, imported after one, crashes.
     ctx = multiprocessing.get_context("spawn")

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import atexit
 import time
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 
 import numpy as np
 
@@ -67,7 +67,7 @@ class RenderSpec:
         return MeshQuality(self.max_error_mm, self.min_faces)
 
     def to_dict(self) -> dict:
-        return {k: getattr(self, k) for k in ("camera", "size", "fast", "max_error_mm", "min_faces", "mesh_detail")}
+        return asdict(self)
 
 
 class CorruptFrameError(RuntimeError):
