@@ -5,7 +5,7 @@ import pytest
 
 from iris_vision.envs.robosuite_env import RobosuiteEnv
 from iris_vision.envs.robosuite_tasks import env_args_from_json, env_args_to_json, make_env_args
-from iris_vision.render.cameras import FRAMED_CAMERA, with_camera
+from iris_vision.render.cameras import FRAMED_CAMERA, STEEP_CAMERA, with_camera
 from iris_vision.render.fast_meshes import MeshQuality, cached_path
 from iris_vision.render.renderer import NOISE_THRESHOLD, RenderSpec, SceneRenderer, frame_noise
 
@@ -82,8 +82,9 @@ def test_replayed_frame_equals_live_frame(lift_env_args):
     fresh.close()
 
 
-@pytest.mark.parametrize("camera", ["frontview", FRAMED_CAMERA])  # framed: zoomed in, it showed what frontview hid
-@pytest.mark.parametrize("task", ["lift", "can"])  # Can: MuJoCo .msh object meshes, a textured can kept as it is
+# framed: zoomed in, it showed what frontview hid. Can: MuJoCo .msh object meshes, a textured can kept as it is.
+@pytest.mark.parametrize(("task", "camera"), [("lift", "frontview"), ("lift", FRAMED_CAMERA), ("can", "frontview"),
+                                              ("can", FRAMED_CAMERA), ("can", STEEP_CAMERA)])
 def test_simplified_meshes_are_indistinguishable(task, camera):
     """PSNR >= 35 dB against full meshes at the reset state and after random actions have moved the arm."""
     env = RobosuiteEnv(make_env_args(task), render=RenderSpec(camera=camera, fast=False))
@@ -158,17 +159,17 @@ def test_robomimic_1_4_era_env_args_still_build(caplog):
     env.close()
 
 
-@pytest.mark.parametrize("task", ["lift", "can"])
-def test_framed_camera_is_upright_and_keeps_the_workspace_in_frame(task):
-    """frontview_framed: robosuite renders the same frame (flipped) from our XML, and over a scripted
-    demo's states the gripper and the object stay inside the frame, with more px per cm of depth
-    than robosuite's frontview."""
+@pytest.mark.parametrize(("task", "camera"), [("lift", FRAMED_CAMERA), ("can", FRAMED_CAMERA), ("can", STEEP_CAMERA)])
+def test_added_camera_is_upright_and_keeps_the_workspace_in_frame(task, camera):
+    """frontview_framed and frontview_steep: robosuite renders the same frame (flipped) from our XML,
+    and over a scripted demo's states the gripper and the object stay inside the frame, with more px
+    per cm of depth than robosuite's frontview (the steep camera: than the framed one too)."""
     import mujoco
 
     from iris_vision.demos.collect import CollectSpec, run_attempt
-    from iris_vision.render.cameras import FRAMED_CAMERA, pixels_per_cm, project, with_camera
+    from iris_vision.render.cameras import pixels_per_cm, project
 
-    spec = RenderSpec(camera=FRAMED_CAMERA, fast=False)
+    spec = RenderSpec(camera=camera, fast=False)
     env = RobosuiteEnv(make_env_args(task), render=spec)
     demo = next(d for d in (run_attempt(CollectSpec(task=task, seed=0), env, k) for k in range(5)) if d is not None)
     env.reset_to(None, demo.states[0])
@@ -180,15 +181,15 @@ def test_framed_camera_is_upright_and_keeps_the_workspace_in_frame(task):
     kwargs = dict(env.env_args["env_kwargs"], has_offscreen_renderer=True, use_camera_obs=False)
     ref = robosuite.make(env.env_args["env_name"], **kwargs)
     ref.reset()
-    ref.reset_from_xml_string(ref.edit_model_xml(with_camera(env.model_xml(), env.env_args["env_name"], FRAMED_CAMERA)))
+    ref.reset_from_xml_string(ref.edit_model_xml(with_camera(env.model_xml(), env.env_args["env_name"], camera)))
     ref.sim.set_state_from_flattened(env.get_state())
     ref.sim.forward()
-    raw = ref.sim.render(width=128, height=128, camera_name=FRAMED_CAMERA)
+    raw = ref.sim.render(width=128, height=128, camera_name=camera)
     ref.close()
     assert np.abs(frame.astype(int) - raw[::-1]).mean() < 0.5
     assert np.abs(frame.astype(int) - raw).mean() > 10
 
-    xml = with_camera(env.model_xml(), env.env_args["env_name"], FRAMED_CAMERA)
+    xml = with_camera(with_camera(env.model_xml(), env.env_args["env_name"], FRAMED_CAMERA), env.env_args["env_name"], camera)
     model = mujoco.MjModel.from_xml_string(xml)
     data = mujoco.MjData(model)
     site = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, "gripper0_right_grip_site")
@@ -198,10 +199,11 @@ def test_framed_camera_is_upright_and_keeps_the_workspace_in_frame(task):
         data.qpos[:] = state[1 : 1 + model.nq]
         mujoco.mj_kinematics(model, data)
         mujoco.mj_camlight(model, data)
-        uv = project(model, data, FRAMED_CAMERA, np.stack([data.site_xpos[site], data.xpos[obj]]), 128)
+        uv = project(model, data, camera, np.stack([data.site_xpos[site], data.xpos[obj]]), 128)
         assert (uv > 2).all() and (uv < 126).all(), uv
         eef.append(data.site_xpos[site].copy())
-    wide = pixels_per_cm(model, data, "frontview", np.mean(eef, 0), 128)
-    framed = pixels_per_cm(model, data, FRAMED_CAMERA, np.mean(eef, 0), 128)
-    assert framed[0] > wide[0]  # depth (x), the axis the front view barely sees
+    depth = {c: pixels_per_cm(model, data, c, np.mean(eef, 0), 128)[0] for c in ("frontview", FRAMED_CAMERA, camera)}
+    assert depth[camera] > depth["frontview"]  # depth (x), the axis the front view barely sees
+    if camera == STEEP_CAMERA:
+        assert depth[camera] > 1.4 * depth[FRAMED_CAMERA]
     env.close()

@@ -1,10 +1,13 @@
-"""The framed front camera: robosuite's front view, raised and zoomed onto each task's workspace.
+"""The added front cameras: robosuite's front view, raised and zoomed onto each task's workspace.
 
 robosuite's `frontview` (1.6, 0, 1.45) m, 15° down, 45° field of view, leaves the table and robot
 a quarter of a 128 px frame and sees 1 cm of depth as 0.29 px. `frontview_framed` stays in front
 of the robot, facing it, but looks down 30° from 1.6 m and narrows the view to the workspace:
 every visual geom of the arm, gripper and objects (and Can's bins) over all collected demos' states
 stays inside the frame. Depth then moves the image 2.5x as much; y and z about as much as before.
+`frontview_steep` (Can only) is fitted the same way looking down 60°: Can's framing must keep both
+bins in view (fovy 53°), so at 30° the resting can's depth moves its image only 0.42 px per cm, and
+a grasp needs that depth to about a centimetre; at 60° it is 0.65, for 0.37 instead of 0.65 in height.
 
 The camera is added to the XML the renderer compiles, so it works for any file of the task,
 including files made elsewhere; robosuite's own cameras keep their meaning.
@@ -25,6 +28,7 @@ ensure_backend()  # MUJOCO_GL must be set before mujoco is imported
 import mujoco  # noqa: E402
 
 FRAMED_CAMERA = "frontview_framed"
+STEEP_CAMERA = "frontview_steep"
 
 
 @dataclass(frozen=True)
@@ -35,34 +39,40 @@ class CameraPose:
 
 
 # fit_front_camera over every 10th state of the collected demos, aimed at their mean end-effector
-# position (scripts/camera_geometry.py --fit), then widened by 2° for instances no demo had. The aim
-# matters to the landmarks: an untrained network's spatial softmax sits at the image centre, and the
-# landmarks lock onto what moves near where they start (docs/results.md, Cameras).
-FRAMED_POSES: dict[str, CameraPose] = {
-    "Lift": CameraPose((1.371, 0.002, 1.722), (0.0, 1.0, 0.0, -0.5, 0.0, 0.866), 27.2),
-    "PickPlaceCan": CameraPose((1.514, -0.127, 1.751), (0.0, 1.0, 0.0, -0.5, 0.0, 0.866), 53.0),
+# position (scripts/camera_geometry.py --fit [--elevation 60]), then widened by 2° for instances no demo
+# had. The aim matters to the landmarks: an untrained network's spatial softmax sits at the image centre,
+# and the landmarks lock onto what moves near where they start (docs/results.md, Cameras).
+ADDED_CAMERAS: dict[str, dict[str, CameraPose]] = {
+    FRAMED_CAMERA: {  # 30° down
+        "Lift": CameraPose((1.371, 0.002, 1.722), (0.0, 1.0, 0.0, -0.5, 0.0, 0.866), 27.2),
+        "PickPlaceCan": CameraPose((1.514, -0.127, 1.751), (0.0, 1.0, 0.0, -0.5, 0.0, 0.866), 53.0),
+    },
+    STEEP_CAMERA: {  # 60° down
+        "PickPlaceCan": CameraPose((0.928, -0.127, 2.336), (0.0, 1.0, 0.0, -0.866, 0.0, 0.5), 54.1),
+    },
 }
 
 
-def framed_pose(env_name: str) -> CameraPose:
-    if env_name not in FRAMED_POSES:
-        raise ValueError(f"no {FRAMED_CAMERA} camera is fitted for env {env_name!r} (fitted: {sorted(FRAMED_POSES)}); "
+def added_pose(camera: str, env_name: str) -> CameraPose:
+    poses = ADDED_CAMERAS[camera]
+    if env_name not in poses:
+        raise ValueError(f"no {camera} camera is fitted for env {env_name!r} (fitted: {sorted(poses)}); "
                          "render with --camera frontview")
-    return FRAMED_POSES[env_name]
+    return poses[env_name]
 
 
 def with_camera(xml: str, env_name: str, camera: str) -> str:
-    """`xml` with `camera` in its worldbody when it is the framed camera and missing; else `xml` unchanged."""
-    if camera != FRAMED_CAMERA:
+    """`xml` with `camera` in its worldbody when it is one of ADDED_CAMERAS and missing; else `xml` unchanged."""
+    if camera not in ADDED_CAMERAS:
         return xml
     root = ET.fromstring(xml)
     world = root.find("worldbody")
     if world is None:
         raise ValueError("the model XML has no <worldbody>")
-    if any(c.get("name") == FRAMED_CAMERA for c in world.iter("camera")):
+    if any(c.get("name") == camera for c in world.iter("camera")):
         return xml
-    pose = framed_pose(env_name)
-    ET.SubElement(world, "camera", name=FRAMED_CAMERA, mode="fixed", pos=" ".join(map(str, pose.pos)),
+    pose = added_pose(camera, env_name)
+    ET.SubElement(world, "camera", name=camera, mode="fixed", pos=" ".join(map(str, pose.pos)),
                   xyaxes=" ".join(map(str, pose.xyaxes)), fovy=str(pose.fovy))
     return ET.tostring(root, encoding="unicode")
 
@@ -88,7 +98,7 @@ def landmark_projection(xml: str, camera: str) -> np.ndarray:
         raise ValueError(f"camera {camera!r} is not in the model")
     if model.cam_mode[cam] != mujoco.mjtCamLight.mjCAMLIGHT_FIXED or model.body_weldid[model.cam_bodyid[cam]] != 0:
         raise ValueError(f"camera {camera!r} moves with the scene, so no one projection places the gripper in its frames; "
-                         "fix: render with a camera fixed in the world (frontview, frontview_framed)")
+                         f"fix: render with a camera fixed in the world (frontview, {', '.join(ADDED_CAMERAS)})")
     rot, pos = data.cam_xmat[cam].reshape(3, 3), data.cam_xpos[cam]
     k = 1.0 / np.tan(np.radians(model.cam_fovy[cam]) / 2)  # _pinhole's focal over half the frame
     rows = np.stack([k * rot[:, 0], -k * rot[:, 1], -rot[:, 2]])  # camera frame: x right, y up, looking along -z

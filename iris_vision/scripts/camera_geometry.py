@@ -1,13 +1,14 @@
 #!/usr/bin/env python
 """How a camera sees a dataset's workspace: pose, field of view, px per cm at the end effector, margins.
 
-    python scripts/camera_geometry.py --dataset demos.hdf5 [--camera frontview_framed] [--every 10] [--fit]
+    python scripts/camera_geometry.py --dataset demos.hdf5 [--camera frontview_framed] [--every 10] [--fit [--elevation 30]]
 
 Over every `--every`-th state of every demo: the smallest distance (px) from the frame's edge of the
 workspace's visual geoms (arm without pedestal, gripper, objects, bins) and the px that 1 cm of motion
 along world x (depth), y and z moves the end effector's image, at its mean position. --fit also prints
-the narrowest front camera looking down 30° at the mean end-effector position from 1.6 m that keeps
-everything 3 px inside (how frontview_framed was made).
+the narrowest front camera looking down --elevation degrees at the mean end-effector position from 1.6 m
+that keeps everything 3 px inside (how frontview_framed, 30°, and frontview_steep, 60°, were made,
+each then widened by 2°).
 """
 
 from __future__ import annotations
@@ -28,6 +29,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--size", type=int, default=128)
     p.add_argument("--every", type=int, default=10)
     p.add_argument("--fit", action="store_true")
+    p.add_argument("--elevation", type=float, default=30.0, help="--fit's camera looks down this many degrees")
     args = p.parse_args(argv)
 
     from iris_vision.data.robomimic_hdf5 import DatasetError, demo_names, open_dataset, read  # noqa: I001
@@ -63,7 +65,7 @@ def main(argv: list[str] | None = None) -> int:
           f"({'inside' if margin >= 0 else 'CUT OFF'}); px per cm at the mean end effector x/y/z "
           + "/".join(f"{v:.2f}" for v in ppc))
     if args.fit:
-        print(f"fitted: {fit_front_camera(points, np.mean(eef, 0), size=args.size)}")
+        print(f"fitted: {fit_front_camera(points, np.mean(eef, 0), elevation_deg=args.elevation, size=args.size)}")
     return 0
 
 

@@ -27,7 +27,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--dataset", required=True, help="input robomimic-layout HDF5 with states and model_file")
     p.add_argument("--out", required=True, help="output HDF5 (written as OUT.partial, renamed when complete)")
     p.add_argument("--camera", default=None,
-                   help="camera (default frontview; frontview_framed: looks down 30 degrees at the gripper's work area)")
+                   help="camera (default frontview; frontview_framed: looks down 30 degrees at the gripper's work area; "
+                        "frontview_steep, Can only: 60 degrees, for depth)")
     p.add_argument("--size", type=int, default=None, help="frame side in pixels (default 128)")
     p.add_argument("--landmark-ckpt", default=None,
                    help="render what this landmark checkpoint reads: its camera, size and mesh detail")
