@@ -1,7 +1,7 @@
 #!/usr/bin/env python
 """Dataset rendering speed: robosuite's default per-frame loop against scripts/render_images.py.
 
-    python benchmarks/bench_render.py [--task lift] [--demos 4] [--steps 600] [--workers 2]
+    python benchmarks/bench_render.py [--task lift] [--demos 4] [--steps 600] [--workers 2] [--mesh-detail scaled uniform]
 
 The default size is Lift-like (the paper's Lift demos average 622 steps); start-up, ~3 s per
 process, weighs more on smaller runs (--demos 6 --steps 150 shows it).
@@ -12,7 +12,8 @@ is what robomimic's dataset_states_to_obs does per frame: set the state in a cam
 robosuite env, forward, and compute robosuite's observations, which render the camera
 (`--baseline render` calls only sim.render instead: a leaner loop, measured ~6 % faster).
 Prints frames/s of each, the ratio, and PSNR / mean abs diff of our frames against the
-baseline's (full meshes).
+baseline's (full meshes). Several --mesh-detail values are each timed against the one baseline
+run, side by side.
 """
 
 from __future__ import annotations
@@ -81,46 +82,51 @@ def main() -> None:
     p.add_argument("--camera", default="frontview")
     p.add_argument("--size", type=int, default=128)
     p.add_argument("--baseline", default="observations", choices=["observations", "render"])
+    p.add_argument("--mesh-detail", nargs="+", default=["scaled"], choices=["scaled", "uniform"],
+                   help="render_images.py's mesh detail(s) to time (default: scaled, its default)")
     p.add_argument("--baseline-loop", nargs=2, metavar=("DATASET", "FRAMES_NPY"), help=argparse.SUPPRESS)
     args = p.parse_args()
     if args.baseline_loop:
         return baseline_loop(*args.baseline_loop, args.camera, args.size, args.baseline)
 
+    import h5py
+
+    from iris_vision.data.robomimic_hdf5 import demo_names
+
     py = sys.executable
     quiet = dict(check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     with tempfile.TemporaryDirectory() as tmp:
-        src, out, ref = f"{tmp}/states.hdf5", f"{tmp}/frames.hdf5", f"{tmp}/baseline.npy"
+        src, ref = f"{tmp}/states.hdf5", f"{tmp}/baseline.npy"
         # --policy random: --steps is the random policy's demo length; collect's default (scripted)
         # ignores it and ends each demo at its success, so the frame count would not be demos x steps.
         subprocess.run([*COLLECT, "--task", args.task, "--policy", "random", "--num-demos", str(args.demos),
                         "--steps", str(args.steps), "--out", src], **quiet)
-        # Simplified meshes are made once per machine and cached: warm the cache on a tiny file first.
-        subprocess.run([*COLLECT, "--task", args.task, "--policy", "random", "--num-demos", "1", "--steps", "2",
-                        "--out", f"{tmp}/tiny.hdf5"], **quiet)
-        subprocess.run([*RENDER, "--dataset", f"{tmp}/tiny.hdf5", "--out", f"{tmp}/warm.hdf5",
-                        "--quiet", "--workers", "1", "--camera", args.camera, "--size", str(args.size)], **quiet)
         t_base = timed([py, __file__, "--baseline-loop", src, ref, "--camera", args.camera, "--size", str(args.size),
                         "--baseline", args.baseline])
-        t_ours = timed([*RENDER, "--dataset", src, "--out", out, "--quiet",
-                        "--workers", str(args.workers), "--camera", args.camera, "--size", str(args.size)])
-        import h5py
-
-        from iris_vision.data.robomimic_hdf5 import demo_names
-
-        with h5py.File(out, "r") as f:
-            ours = np.concatenate([f["data"][k]["obs"][f"{args.camera}_image"][()] for k in demo_names(f)])
         base = np.load(ref)
-    n = len(ours)  # the frames rendered, counted
-    diff = ours.astype(np.float64) - base
-    mse = float((diff**2).mean())
-    psnr = 10 * np.log10(255**2 / mse) if mse > 0 else float("inf")
-    print(f"{args.task}, {n} frames at {args.size}x{args.size} ({args.demos} demos x {args.steps}, {args.camera}), "
-          "whole processes:")
-    print(f"  robosuite loop ({args.baseline[:3]}) : {n / t_base:6.1f} frames/s  ({t_base:.1f} s)")
-    print(f"  render_images.py ({args.workers} w) : {n / t_ours:6.1f} frames/s  ({t_ours:.1f} s)")
-    print(f"  ratio                  : {t_base / t_ours:6.2f}x")
-    print(f"  ours vs baseline frames: PSNR {psnr:.1f} dB, mean |diff| {np.abs(diff).mean():.3f} grey levels, "
-          f"max {np.abs(diff).max():.0f}")
+        n = len(base)
+        print(f"{args.task}, {n} frames at {args.size}x{args.size} ({args.demos} demos x {args.steps}, {args.camera}), "
+              "whole processes:")
+        print(f"  robosuite loop ({args.baseline[:3]}) : {n / t_base:6.1f} frames/s  ({t_base:.1f} s)")
+        for detail in args.mesh_detail:
+            common = ["--quiet", "--camera", args.camera, "--size", str(args.size), "--mesh-detail", detail]
+            # Simplified meshes are made once per machine and cached: warm the cache on a tiny file first.
+            subprocess.run([*COLLECT, "--task", args.task, "--policy", "random", "--num-demos", "1", "--steps", "2",
+                            "--out", f"{tmp}/tiny_{detail}.hdf5"], **quiet)
+            subprocess.run([*RENDER, "--dataset", f"{tmp}/tiny_{detail}.hdf5", "--out", f"{tmp}/warm_{detail}.hdf5",
+                            "--workers", "1", *common], **quiet)
+            out = f"{tmp}/frames_{detail}.hdf5"
+            t_ours = timed([*RENDER, "--dataset", src, "--out", out, "--workers", str(args.workers), *common])
+            with h5py.File(out, "r") as f:
+                ours = np.concatenate([f["data"][k]["obs"][f"{args.camera}_image"][()] for k in demo_names(f)])
+            if len(ours) != n:
+                raise RuntimeError(f"render_images.py wrote {len(ours)} frames, the baseline {n}")
+            diff = ours.astype(np.float64) - base
+            mse = float((diff**2).mean())
+            psnr = 10 * np.log10(255**2 / mse) if mse > 0 else float("inf")
+            print(f"  render_images.py ({args.workers} w, {detail}) : {n / t_ours:6.1f} frames/s  ({t_ours:.1f} s); "
+                  f"ratio {t_base / t_ours:.2f}x; against the baseline's frames (full meshes): PSNR {psnr:.1f} dB, "
+                  f"mean |diff| {np.abs(diff).mean():.3f} grey levels, max {np.abs(diff).max():.0f}")
 
 
 if __name__ == "__main__":
