@@ -8,6 +8,8 @@ stays inside the frame. Depth then moves the image 2.5x as much; y and z about a
 `frontview_steep` (Can only) is fitted the same way looking down 60°: Can's framing must keep both
 bins in view (fovy 53°), so at 30° the resting can's depth moves its image only 0.42 px per cm, and
 a grasp needs that depth to about a centimetre; at 60° it is 0.65, for 0.37 instead of 0.65 in height.
+Trained on, its landmarks missed the can, whose lid is half the pixels of its side from 30°
+(docs/results.md, Landmarks), so frontview_framed stays the pipeline's camera.
 
 The camera is added to the XML the renderer compiles, so it works for any file of the task,
 including files made elsewhere; robosuite's own cameras keep their meaning.
