@@ -108,12 +108,12 @@ def main() -> None:
         print(f"{args.task}, {n} frames at {args.size}x{args.size} ({args.demos} demos x {args.steps}, {args.camera}), "
               "whole processes:")
         print(f"  robosuite loop ({args.baseline[:3]}) : {n / t_base:6.1f} frames/s  ({t_base:.1f} s)")
+        # Simplified meshes are made once per machine and cached: each detail warms its cache on a tiny file first.
+        subprocess.run([*COLLECT, "--task", args.task, "--policy", "random", "--num-demos", "1", "--steps", "2",
+                        "--out", f"{tmp}/tiny.hdf5"], **quiet)
         for detail in args.mesh_detail:
             common = ["--quiet", "--camera", args.camera, "--size", str(args.size), "--mesh-detail", detail]
-            # Simplified meshes are made once per machine and cached: warm the cache on a tiny file first.
-            subprocess.run([*COLLECT, "--task", args.task, "--policy", "random", "--num-demos", "1", "--steps", "2",
-                            "--out", f"{tmp}/tiny_{detail}.hdf5"], **quiet)
-            subprocess.run([*RENDER, "--dataset", f"{tmp}/tiny_{detail}.hdf5", "--out", f"{tmp}/warm_{detail}.hdf5",
+            subprocess.run([*RENDER, "--dataset", f"{tmp}/tiny.hdf5", "--out", f"{tmp}/warm_{detail}.hdf5",
                             "--workers", "1", *common], **quiet)
             out = f"{tmp}/frames_{detail}.hdf5"
             t_ours = timed([*RENDER, "--dataset", src, "--out", out, "--workers", str(args.workers), *common])
