@@ -145,6 +145,7 @@ def main(argv: list[str] | None = None) -> int:
 
     import torch
 
+    from iris_common.precision import native_bf16
     from iris_vision.eval.config import EvalConfig
     from iris_vision.eval.evaluate import evaluate
     from iris_vision.eval.rollout import PHASES, Runner
@@ -164,8 +165,11 @@ def main(argv: list[str] | None = None) -> int:
     rec = Recording(policy)
     ev = evaluate(lambda: rec, cfg, policy.env_args)
     steps = ev.metrics["env_steps"]
-    bf16 = evaluate(lambda: policy, replace(cfg, precision="bf16"), policy.env_args)
-    columns = {"in process": (ev.seconds, steps), "in process, bf16": (bf16.seconds, bf16.metrics["env_steps"])}
+    columns = {"in process": (ev.seconds, steps)}
+    bf16_ok = native_bf16()  # elsewhere bf16 is refused: oneDNN has no bf16 LSTM there
+    if bf16_ok:
+        bf16 = evaluate(lambda: policy, replace(cfg, precision="bf16"), policy.env_args)
+        columns["in process, bf16"] = (bf16.seconds, bf16.metrics["env_steps"])
 
     # 2. the bare render-bound step on the same states: the same seeds and actions
     runner = Runner(lambda: policy, policy.env_args, cfg, args.horizon)
@@ -195,7 +199,7 @@ def main(argv: list[str] | None = None) -> int:
                 policy.select_action(o)
         return (time.perf_counter() - start) / (len(group) * len(group[0][1])) * 1e3
 
-    pol_ms = {d: policy_ms(d) for d in ("32", "bf16")}
+    pol_ms = {d: policy_ms(d) for d in (("32", "bf16") if bf16_ok else ("32",))}
 
     # 4. worker processes, on as many groups as the most workers asked for (every row: the same episodes)
     scaling = []
@@ -216,10 +220,13 @@ def main(argv: list[str] | None = None) -> int:
     print("| overhead over bare | " + " | ".join(f"{100 * (sum(m.values()) / bare_ms - 1):+.0f} %" for m in ms.values()) + " |")
 
     print("\nalone, on the recorded inputs: encoder " + ", ".join(f"{v:.2f} ms/frame at batch {b}" for b, v in enc_ms.items())
-          + f"; policy {pol_ms['32']:.2f} ms/env step fp32, {pol_ms['bf16']:.2f} bf16 at batch {num_envs} "
-          f"(IRIS re-plans every {policy.cfg.get('horizon', '?')} steps, included)")
-    same = sum(a.success == b.success and a.length == b.length for a, b in zip(ev.episodes, bf16.episodes))
-    print(f"bf16 episodes with fp32's outcome (success, length): {same}/{len(ev.episodes)}")
+          + f"; policy {pol_ms['32']:.2f} ms/env step fp32" + (f", {pol_ms['bf16']:.2f} bf16" if bf16_ok else "")
+          + f" at batch {num_envs} (IRIS re-plans every {policy.cfg.get('horizon', '?')} steps, included)")
+    if bf16_ok:
+        same = sum(a.success == b.success and a.length == b.length for a, b in zip(ev.episodes, bf16.episodes))
+        print(f"bf16 episodes with fp32's outcome (success, length): {same}/{len(ev.episodes)}")
+    else:
+        print("bf16: not measured, this CPU has no native bf16 (AMX or AVX512-BF16)")
 
     if scaling:
         print("\n| workers | episodes | steps/s, wall clock | steps/s in episodes | vs first row | load average |")

@@ -65,13 +65,14 @@ def main() -> None:
     args = p.parse_args()
 
     from iris_common.config import load_yaml
+    from iris_common.precision import resolve_precision
     from iris_vision.config_files import find_config
 
     cfg = load_yaml(find_config(args.config))
     shipped = cfg["trainer"]
     print(f"torch {torch.__version__}, {torch.get_num_threads()} threads, batch {cfg['data']['batch_size']}, "
           f"{args.steps} timed steps; shipped: channels_last={shipped['channels_last']} compile={shipped['compile']} "
-          f"precision={shipped['precision']}")
+          f"precision={shipped['precision']} ({resolve_precision(shipped['precision'], 'cpu', 'trainer.precision')} here)")
     from landmark.train import build
 
     _, dm = build(cfg, args.dataset, progress=False)

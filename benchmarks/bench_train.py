@@ -83,6 +83,7 @@ def train_rates(algo: str, dataset: Path, obs_mode: str, steps: int, warmup: int
     import lightning as L
     import torch
 
+    from iris_common.precision import resolve_precision
     from iris_vision.algos import algo_class
     from iris_vision.algos.config import load_config
     from iris_vision.data.sequence import DataConfig, SequenceDataModule
@@ -114,13 +115,14 @@ def train_rates(algo: str, dataset: Path, obs_mode: str, steps: int, warmup: int
 
     clock = Clock()
     clock.stamps = [time.perf_counter()]
-    trainer = L.Trainer(max_steps=warmup + steps * repeats, precision=t["precision"], accelerator="cpu", devices=1, logger=False,
+    precision = resolve_precision(t["precision"], "cpu", "train.precision")
+    trainer = L.Trainer(max_steps=warmup + steps * repeats, precision=precision, accelerator="cpu", devices=1, logger=False,
                         enable_checkpointing=False, enable_progress_bar=False, enable_model_summary=False, callbacks=[clock])
     trainer.fit(model, datamodule=dm)
     if clock.prof is not None:
         clock.prof.__exit__(None, None, None)
         print(clock.prof.key_averages().table(sort_by="self_cpu_time_total", row_limit=30))
-    return block_rates(clock.stamps, warmup, steps), {"precision": t["precision"], "threads": torch.get_num_threads()}
+    return block_rates(clock.stamps, warmup, steps), {"precision": precision, "threads": torch.get_num_threads()}
 
 
 # --- robomimic ------------------------------------------------------------------------------
@@ -275,6 +277,8 @@ def main(argv: list[str] | None = None) -> int:
         os.environ["OMP_NUM_THREADS"] = str(args.threads)
     import torch
 
+    from iris_common.precision import native_bf16
+
     torch_default_threads()  # before any row sets its own
     print(f"torch {torch.__version__}, {os.cpu_count()} CPUs, {args.repeats} blocks of {args.steps} steps after {args.warmup}")
     with tempfile.TemporaryDirectory() as d:
@@ -295,6 +299,9 @@ def main(argv: list[str] | None = None) -> int:
             for algo in args.algos.split(","):
                 fp32 = statistics.median(train_rates(algo, dataset, "image", args.steps, args.warmup, args.repeats,
                                                      ["train.precision=32-true"], args.threads)[0])
+                if not native_bf16():  # refused there: oneDNN has no bf16 LSTM (iris_common/precision.py)
+                    print(f"| {algo} | {fp32:.2f} | – (no native bf16 on this CPU) | – |", flush=True)
+                    continue
                 bf16 = statistics.median(train_rates(algo, dataset, "image", args.steps, args.warmup, args.repeats,
                                                      ["train.precision=bf16-mixed"], args.threads)[0])
                 print(f"| {algo} | {fp32:.2f} | {bf16:.2f} | {bf16 / fp32:.2f} |", flush=True)

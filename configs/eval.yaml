@@ -14,7 +14,7 @@ max_error_mm: null
 goal_samples: null    # IRIS: goals proposed per re-plan, the value picking one (M); null: the policy's trained
                       # algo.goal.num_samples. Acting only (training never reads it), so a sweep needs no retraining;
                       # choose it on the selection seeds, never on the test's
-precision: "32"       # "bf16": landmark encoder and policy under bf16 autocast (~2x faster encoding, faster IRIS re-planning on AMX CPUs; benchmarks/bench_eval.py)
+precision: "32"       # "bf16": landmark encoder and policy under bf16 autocast (~2x faster encoding, faster IRIS re-planning on AMX CPUs; refused on CPUs without native bf16; benchmarks/bench_eval.py)
 hang_timeout_s: 600    # seconds a worker may go without progress before it is killed (its episodes: errors)
 selection:            # training-time evaluations that score checkpoints (an experiment's train_eval, a training
                       # config's rollout:) start from the settings above with these changed:

@@ -14,6 +14,7 @@ from lightning.pytorch.loggers import CSVLogger, TensorBoardLogger
 from iris_common.config import load_yaml, save_yaml
 from iris_common.files import file_sha256
 from iris_common.hdf5 import DatasetError
+from iris_common.precision import resolve_precision
 from landmark.callbacks import LandmarkPictures
 from landmark.checkpoints import AtomicWeightsOnlyCheckpointIO, CheckpointError, load_checkpoint
 from landmark.datamodule import LandmarkDataModule
@@ -37,8 +38,9 @@ def build(cfg: dict, dataset: str | os.PathLike, progress: bool = True) -> tuple
     return module, dm
 
 
-# What a resumed run may change: how long it trains and where, not what it learns from or how.
-RESUMABLE_CHANGES = {"trainer": ("max_steps", "accelerator", "compile", "channels_last", "strategy")}
+# What a resumed run may change: how long it trains, where and at what float precision, not what it learns from
+# or how (a bf16 run resumed on a CPU without native bf16 goes on in fp32: precision auto).
+RESUMABLE_CHANGES = {"trainer": ("max_steps", "accelerator", "compile", "channels_last", "strategy", "precision")}
 # The filter keys, compared by the demos they select: null and robomimic's train/valid name one split
 # on a file that has both (split_demos).
 SPLIT_KEYS = ("train_key", "valid_key")
@@ -133,6 +135,8 @@ def pretrain(cfg: dict, dataset: str | os.PathLike, out: str | os.PathLike, prog
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     last = out / "checkpoints" / "last.ckpt"
+    t = cfg["trainer"]
+    precision = resolve_precision(t["precision"], t["accelerator"], "trainer.precision")  # before anything is written
     record = run_record(cfg, dataset)
     worker = is_ddp_worker()  # under DDP, a rank other than 0: rank 0 checked and wrote the run directory
     if last.exists() and (out / "config.yaml").exists() and not worker:
@@ -140,7 +144,6 @@ def pretrain(cfg: dict, dataset: str | os.PathLike, out: str | os.PathLike, prog
                              last, out / "config.yaml")
     if not worker:
         save_yaml(record, out / "config.yaml")
-    t = cfg["trainer"]
     L.seed_everything(t["seed"], workers=True, verbose=False)
     module, dm = build(cfg, dataset, progress)
     if t.get("init_weights") and not last.exists():  # a resumed run has its own weights
@@ -150,7 +153,7 @@ def pretrain(cfg: dict, dataset: str | os.PathLike, out: str | os.PathLike, prog
                                   every_n_train_steps=t["checkpoint_every_steps"], save_top_k=-1, save_last=True)
     trainer = L.Trainer(
         max_steps=t["max_steps"], accelerator=t["accelerator"], devices=t.get("devices", 1), strategy=t.get("strategy", "auto"),
-        num_nodes=int(t.get("num_nodes", 1)), precision=t["precision"],
+        num_nodes=int(t.get("num_nodes", 1)), precision=precision,
         gradient_clip_val=t["gradient_clip_val"], val_check_interval=t["val_every_steps"], check_val_every_n_epoch=None,
         num_sanity_val_steps=0, logger=loggers,
         callbacks=[*callbacks, checkpoints, LandmarkPictures(out), *lightning_progress(progress)],

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 import torch
 
+from iris_common.precision import native_bf16
 from iris_vision.algos import load_policy
 from iris_vision.eval.config import EvalConfig
 from iris_vision.eval.evaluate import evaluate
@@ -100,6 +101,7 @@ def test_lockstep_rollout_takes_the_plain_loop_s_actions(policy):
     assert 0.9 * max(e.wall_s for e in ev.episodes) <= loop <= max(e.wall_s for e in ev.episodes) + 0.5  # the loop's time
 
 
+@pytest.mark.skipif(not native_bf16(), reason="no native bf16 on this CPU: bf16 evaluation is refused here (the last test)")
 def test_bf16_encoding_keeps_the_landmarks_within_a_fraction_of_a_pixel(policy):
     cfg = EvalConfig(episodes=len(SEEDS), seed=SEEDS[0], num_envs=len(SEEDS), workers=0, horizon=2,
                      obs="image_proprio", progress=False)
@@ -144,3 +146,10 @@ def test_an_env_computing_only_the_policy_s_observations_gives_the_same_ones(tas
                 assert np.array_equal(a[k], b[k]), k
         lean.close()
     full.close()
+
+
+@pytest.mark.skipif(native_bf16(), reason="this CPU runs bf16 natively, so bf16 evaluation is not refused here")
+def test_bf16_evaluation_is_refused_on_a_cpu_without_native_bf16(policy):
+    cfg = EvalConfig(episodes=1, workers=0, horizon=2, precision="bf16", progress=False)
+    with pytest.raises(ValueError, match=r"no native bf16.*fix: --set precision=32"):
+        evaluate(lambda: policy, cfg, policy.env_args)

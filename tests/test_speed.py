@@ -14,6 +14,7 @@ import pytest
 import torch
 from torch import nn
 
+from iris_common.precision import native_bf16
 from iris_vision.algos import algo_class
 from iris_vision.algos.config import load_config
 from iris_vision.algos.networks import Critics, EnsembleMLP, LSTMActor, mlp
@@ -90,6 +91,7 @@ def test_fused_adam_gives_the_per_tensor_loop_s_losses(lines, one_thread):
     assert close(losses("iris", lines, fused_adam=True), losses("iris", lines, fused_adam=False), rel=1e-5)
 
 
+@pytest.mark.skipif(not native_bf16(), reason="no native bf16 on this CPU: oneDNN has no bf16 LSTM here")
 def test_per_network_precision(lines, one_thread):
     """Under bf16-mixed, networks listed in algo.fp32_networks run in fp32: all four listed is the fp32
     run; any choice stays within bf16 tolerance of it."""

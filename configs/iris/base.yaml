@@ -4,7 +4,8 @@ train:
   seed: 0
   batch_size: 100
   max_steps: 200000
-  precision: bf16-mixed   # bf16 autocast for the MLP/LSTM matmuls (AMX); "32-true" for fp32 (benchmarks/bench_train.py)
+  precision: auto         # bf16-mixed (bf16 autocast for the MLP/LSTM matmuls) where the CPU has AMX or AVX512-BF16,
+                          # else 32-true: elsewhere oneDNN has no bf16 LSTM (iris_common/precision.py); or name one
   num_threads: null       # torch intra-op threads; null: torch's default (every physical core), shared out
                           # among CPU DDP processes. 2 threads trained IRIS 1.32x as fast as 1 on the 2-core
                           # machine (benchmarks/bench_train.py --levers); a thread count changes float rounding

@@ -38,7 +38,8 @@ optim:
   weight_decay: 0.0
 trainer:
   max_steps: 2000         # ~20 min on an idle 2-core CPU (1.7 steps/s)
-  precision: bf16-mixed   # measured: 2.3x fp32 channels-last on this CPU (benchmarks/bench_landmark.py)
+  precision: auto         # bf16-mixed where the CPU has AMX or AVX512-BF16 (2.7x fp32 there), else 32-true: elsewhere
+                          # bf16 is emulated, 9x slower than fp32 (iris_common/precision.py; benchmarks/bench_landmark.py)
   channels_last: true
   compile: false
   gradient_clip_val: 1.0

@@ -24,6 +24,7 @@ from lightning.pytorch.utilities.exceptions import SIGTERMException
 
 from iris_common.config import save_yaml
 from iris_common.files import check_new_output, file_sha256, output_lock
+from iris_common.precision import resolve_precision
 from iris_vision import interrupts
 from iris_vision.algos import PolicyModule, algo_class
 from iris_vision.algos.base import check_encoder_blob
@@ -137,6 +138,7 @@ def _train(cfg: dict, dataset: str | os.PathLike, out: Path, obs_mode: str, land
     # Read (weights-only) before the data load, so that a bad last.ckpt fails at once; compared below.
     resumed = load_checkpoint(last, "resume checkpoint", RESUME_FIX) if resume else None
     t = cfg["train"]
+    precision = resolve_precision(t["precision"], devices(t)["accelerator"], "train.precision")  # before the data load
     torch.set_num_threads(intra_op_threads(t))
     L.seed_everything(int(t["seed"]), workers=True, verbose=False)
 
@@ -183,7 +185,7 @@ def _train(cfg: dict, dataset: str | os.PathLike, out: Path, obs_mode: str, land
     # Checkpoints hold the state after each step, which is what resuming needs.
     warnings.filterwarnings("ignore", message=".*no pre-optimization state was saved.*")
     trainer = L.Trainer(
-        max_steps=int(t["max_steps"]), precision=t["precision"], **devices(t),
+        max_steps=int(t["max_steps"]), precision=precision, **devices(t),
         logger=CSVLogger(out, name="logs"), log_every_n_steps=int(t["log_every"]), callbacks=callbacks,
         plugins=[AtomicCheckpointIO()], enable_progress_bar=progress, enable_model_summary=False,
         num_sanity_val_steps=0, limit_val_batches=0,
