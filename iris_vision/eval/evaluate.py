@@ -15,6 +15,7 @@ from functools import partial
 from pathlib import Path
 
 import numpy as np
+import torch
 
 from iris_common.files import atomic_output
 from iris_common.precision import native_bf16
@@ -88,12 +89,16 @@ def evaluate(source: PolicySource, cfg: EvalConfig | None = None, env_args: dict
     tally = _Tally(cfg.episodes, cfg.progress)
     try:
         if cfg.workers == 0:  # in this process: no crash isolation
+            # One torch thread, as in a worker: thread counts change float rounding, and so outcomes
+            threads = torch.get_num_threads()
+            torch.set_num_threads(1)
             runner = Runner(lambda: policy, env_args, cfg, horizon)
             try:
                 for gid, items in enumerate(groups):
                     tally.on_group(gid, runner.run(items, tally.on_steps))
             finally:
                 runner.close_envs()
+                torch.set_num_threads(threads)
         else:
             run_pool(partial(Runner, source, env_args, cfg, horizon), groups, cfg.workers, backend, cfg.hang_timeout_s,
                      tally.on_group, tally.on_steps)
