@@ -18,6 +18,8 @@ import time
 import torch
 from torch import nn
 
+from iris_common.precision import native_bf16
+
 BATCH, T, HIDDEN, LAYERS = 100, 10, 400, 2
 
 
@@ -69,13 +71,19 @@ def main() -> None:
     args = p.parse_args()
     torch.set_num_threads(args.threads)
     torch.manual_seed(0)
+    def lstm() -> nn.Module:
+        return nn.LSTM(args.in_dim, HIDDEN, LAYERS, batch_first=True)
+
     variants = {
-        "nn.LSTM, bf16 autocast (shipped)": (lambda: nn.LSTM(args.in_dim, HIDDEN, LAYERS, batch_first=True), True),
-        "nn.LSTM, fp32": (lambda: nn.LSTM(args.in_dim, HIDDEN, LAYERS, batch_first=True), False),
+        "nn.LSTM, bf16 autocast (shipped)": (lstm, True),
+        "nn.LSTM, fp32": (lstm, False),
         "written out, bf16 autocast": (lambda: WrittenOutLSTM(args.in_dim, HIDDEN, LAYERS), True),
         "written out, fp32": (lambda: WrittenOutLSTM(args.in_dim, HIDDEN, LAYERS), False),
         "written out, bf16, torch.compile": (lambda: torch.compile(WrittenOutLSTM(args.in_dim, HIDDEN, LAYERS)), True),
     }
+    if not native_bf16():  # oneDNN has no bf16 LSTM here; precision auto trains it in fp32
+        variants = {"nn.LSTM, fp32 (shipped here: no native bf16)": (lstm, False),
+                    **{k: v for k, v in variants.items() if not k.startswith("nn.LSTM")}}
     print(f"LSTM {LAYERS}x{HIDDEN}, batch {BATCH}, T {T}, {args.in_dim} inputs, {args.threads} threads, "
           f"{args.steps} timed steps each")
     print("| variant | ms per step | / shipped |\n|---|---|---|")
