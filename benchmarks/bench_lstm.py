@@ -71,6 +71,7 @@ def main() -> None:
     args = p.parse_args()
     torch.set_num_threads(args.threads)
     torch.manual_seed(0)
+
     def lstm() -> nn.Module:
         return nn.LSTM(args.in_dim, HIDDEN, LAYERS, batch_first=True)
 

@@ -136,7 +136,7 @@ def pretrain(cfg: dict, dataset: str | os.PathLike, out: str | os.PathLike, prog
     out.mkdir(parents=True, exist_ok=True)
     last = out / "checkpoints" / "last.ckpt"
     t = cfg["trainer"]
-    precision = resolve_precision(t["precision"], t["accelerator"], "trainer.precision")  # before anything is written
+    precision = resolve_precision(t["precision"], t["accelerator"], "trainer.precision")  # before the run's config is written
     record = run_record(cfg, dataset)
     worker = is_ddp_worker()  # under DDP, a rank other than 0: rank 0 checked and wrote the run directory
     if last.exists() and (out / "config.yaml").exists() and not worker:
