@@ -11,14 +11,20 @@ from __future__ import annotations
 
 import torch
 
-AUTO = "auto"
-
 
 def native_bf16(device: str = "cpu") -> bool:
     """Whether `device` ("cpu" or "cuda") runs bf16 matmuls natively."""
     if device == "cuda":
         return torch.cuda.is_available() and torch.cuda.is_bf16_supported()
     return bool(torch.cpu._is_amx_tile_supported() or torch.cpu._is_avx512_bf16_supported())
+
+
+def refuse_emulated_bf16(setting: str, fix: str, device: str = "cpu") -> None:
+    """Raise, naming `setting` (e.g. "train.precision=bf16-mixed") and `fix`, unless `device` runs bf16 natively."""
+    if not native_bf16(device):
+        raise ValueError(f"{setting}: this {device} has no native bf16 (on a CPU: AMX or AVX512-BF16), where bf16 "
+                         "runs emulated (landmark training 9x slower than fp32) or fails (oneDNN has no bf16 LSTM); "
+                         f"fix: {fix}")
 
 
 def trainer_device(accelerator: str) -> str:
@@ -33,10 +39,8 @@ def resolve_precision(precision: str, accelerator: str, key: str) -> str:
     the device `accelerator` selects runs bf16 natively, else 32-true. bf16 asked for where it is not
     native is refused: it would run many times slower than fp32, or fail in the LSTM."""
     device = trainer_device(accelerator)
-    if precision == AUTO:
+    if precision == "auto":
         return "bf16-mixed" if native_bf16(device) else "32-true"
-    if str(precision).startswith("bf16") and not native_bf16(device):
-        raise ValueError(f"{key}={precision}: this {device} has no native bf16 (on a CPU: AMX or AVX512-BF16), where bf16 "
-                         "runs emulated (landmark training 9x slower than fp32) or fails (oneDNN has no bf16 LSTM); "
-                         f"fix: --set {key}=auto (bf16 where native, else fp32), or 32-true")
+    if str(precision).startswith("bf16"):
+        refuse_emulated_bf16(f"{key}={precision}", f"--set {key}=auto (bf16 where native, else fp32), or 32-true", device)
     return precision

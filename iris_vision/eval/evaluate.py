@@ -18,7 +18,7 @@ import numpy as np
 import torch
 
 from iris_common.files import atomic_output
-from iris_common.precision import native_bf16
+from iris_common.precision import refuse_emulated_bf16
 from iris_vision import envs, interrupts
 from iris_vision.eval.config import EvalConfig, run_horizon, selection_config
 from iris_vision.eval.metrics import EpisodeResult, summarize
@@ -79,9 +79,8 @@ def evaluate(source: PolicySource, cfg: EvalConfig | None = None, env_args: dict
         raise ValueError("episodes and horizon must be positive")
     if cfg.precision not in ("32", "bf16"):
         raise ValueError(f"precision must be '32' or 'bf16', got {cfg.precision!r}")
-    if cfg.precision == "bf16" and not native_bf16():
-        raise ValueError("precision bf16: this CPU has no native bf16 (AMX or AVX512-BF16), where oneDNN has no bf16 LSTM "
-                         "and emulates the rest; fix: --set precision=32")
+    if cfg.precision == "bf16":
+        refuse_emulated_bf16("precision=bf16", "--set precision=32")
     if cfg.out:
         cfg = replace(cfg, out=str(Path(cfg.out).resolve()))
     seeds = [(i, cfg.seed + i) for i in range(cfg.episodes)]
