@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # The main job, from a fresh clone: set up, then the whole pipeline on a small Lift default:
-# collect -> render -> probe the landmark encoder -> encode -> train IRIS on landmarks + proprioception ->
+# collect -> render -> encode -> probe the landmark encoder -> train IRIS on landmarks + proprioception ->
 # evaluate with live rendering -> report. The recipe of docs/results.md's Table I rows, smaller (fewer
 # demos and steps). Outputs go to runs/quickstart/ (override: OUT=dir ./run.sh).
 # ENCODER=train pretrains the landmark encoder here (LANDMARK_STEPS steps, CAMERA) instead of using the
@@ -28,8 +28,9 @@ else
     [ -f "$OUT/frames.hdf5" ] || $PY scripts/render_images.py --dataset "$OUT/demos.hdf5" --out "$OUT/frames.hdf5" --landmark-ckpt "$ENCODER"
 fi
 [ -f "$OUT/frames.png" ] || $PY scripts/contact_sheet.py --dataset "$OUT/frames.hdf5" --out "$OUT/frames.png"
-[ -f "$OUT/probe.md" ] || $PY scripts/probe_landmarks.py --ckpt "$ENCODER" --dataset "$OUT/frames.hdf5" --out "$OUT/probe.md"
 [ -f "$OUT/encoded.hdf5" ] || $PY scripts/encode_landmarks.py --ckpt "$ENCODER" --dataset "$OUT/frames.hdf5" --out "$OUT/encoded.hdf5"
+# on the encoded file, whose stored codes the probe reads instead of running the encoder over every frame again
+[ -f "$OUT/probe.md" ] || $PY scripts/probe_landmarks.py --ckpt "$ENCODER" --dataset "$OUT/encoded.hdf5" --out "$OUT/probe.md"
 $PY scripts/run_experiment.py --config configs/experiments/quickstart.yaml --out "$OUT/experiment" \
     --set "dataset=$OUT/encoded.hdf5" --set "landmark_ckpt=$ENCODER" --set "obs=$OBS"
 echo "done. Look at: $OUT/frames.png (frames), $OUT/probe.md (what the landmarks place)," \

@@ -20,13 +20,14 @@ from __future__ import annotations
 
 import os
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import h5py
 import numpy as np
 import torch
 
-from iris_vision.data.observations import eef_projection, landmarks_to_eef
+from iris_vision.data.observations import LANDMARK_KEY, eef_projection, landmarks_to_eef
 from iris_vision.data.robomimic_hdf5 import read, read_env_args
 from landmark import LandmarkEncoder
 from landmark.frames import Frames, load_frames, split_demos
@@ -71,6 +72,7 @@ class ProbeResult:
     seconds: dict[str, float] = field(default_factory=dict)
     following: dict[str, Following] = field(default_factory=dict)
     picture: np.ndarray | None = None  # following_picture of the trained encoder's following landmark
+    stored_codes: bool = False  # the trained encoder's codes were read from the file (stored_codes), not recomputed
 
 
 @dataclass
@@ -132,6 +134,21 @@ def following_picture(encoder: LandmarkEncoder, frames: Frames, codes: np.ndarra
     return grid(rows)
 
 
+def stored_codes(path: str | os.PathLike, demos: list[str], encoder: LandmarkEncoder,
+                 frames: Frames) -> np.ndarray | None:
+    """obs/landmarks of `demos`, in `frames`' order, when scripts/encode_landmarks.py wrote them from these very
+    frames with this very checkpoint (its sha256 in data.attrs): then the encoder need not run again over every
+    frame. None otherwise (no codes, another checkpoint, or a demo whose code count is not its frame count)."""
+    with h5py.File(path, "r") as f:
+        data = f["data"]
+        if encoder.sha256 is None or data.attrs.get("landmark_ckpt_sha256") != encoder.sha256:
+            return None
+        obs = [data[d]["obs"] for d in demos]
+        if any(LANDMARK_KEY not in o or len(o[LANDMARK_KEY]) != n for o, n in zip(obs, frames.lengths)):
+            return None
+        return np.concatenate([read(o[LANDMARK_KEY]) for o in obs])
+
+
 def probe(encoder: LandmarkEncoder, path: str | os.PathLike, train_key: str | None = None, valid_key: str | None = None,
           progress: bool = True) -> ProbeResult:
     train_demos, valid_demos = split_demos(path, train_key, valid_key)
@@ -144,21 +161,24 @@ def probe(encoder: LandmarkEncoder, path: str | os.PathLike, train_key: str | No
 
     torch.manual_seed(0)
     untrained = LandmarkEncoder(encoder.cfg, encoder.camera).to(next(encoder.parameters()).device)
-    methods = {"landmarks": lambda fr: encoder(fr.images).cpu().numpy(),
-               "untrained": lambda fr: untrained(fr.images).cpu().numpy()}
+    result = ProbeResult()
+    stored = stored_codes(path, train_demos, encoder, train), stored_codes(path, valid_demos, encoder, valid)
+    result.stored_codes = stored[0] is not None and stored[1] is not None
+    # per method: (training codes, held-out codes), computed when called
+    methods = {"landmarks": (lambda: stored) if result.stored_codes else _codes(encoder, train, valid),
+               "untrained": _codes(untrained, train, valid)}
     try:
         with h5py.File(path, "r") as f:
             projection = eef_projection(read_env_args(f), encoder.camera, path)
     except ValueError:  # a camera that moves with the arm: no one projection places the object, so no following
         projection = None
-    result = ProbeResult()
     start = time.perf_counter()
     pca = PixelPCA(train.images)
-    methods["pca32"] = lambda fr: pca(fr.images)
+    methods["pca32"] = lambda: (pca(train.images), pca(valid.images))
     result.seconds["pca32_fit"] = time.perf_counter() - start
-    for name, codes_of in methods.items():
+    for name, codes in methods.items():
         start = time.perf_counter()
-        x_train, x_valid = codes_of(train), codes_of(valid)
+        x_train, x_valid = codes()
         result.seconds[name] = time.perf_counter() - start
         result.scores[name], result.axes[name] = {}, {}
         for target, (in_train, in_valid, key) in targets.items():
@@ -174,6 +194,10 @@ def probe(encoder: LandmarkEncoder, path: str | os.PathLike, train_key: str | No
             result.picture = following_picture(encoder, valid, x_valid, y_valid["object"], rest_valid,
                                                result.following[name].landmark)
     return result
+
+
+def _codes(encoder: torch.nn.Module, train: Frames, valid: Frames) -> Callable[[], tuple[np.ndarray, np.ndarray]]:
+    return lambda: (encoder(train.images).cpu().numpy(), encoder(valid.images).cpu().numpy())
 
 
 def format_probe(result: ProbeResult) -> str:
@@ -199,4 +223,6 @@ def format_probe(result: ProbeResult) -> str:
                      f"{fo.nearest_carried_px:.1f} ({fo.carried_frames} frames); landmark {fo.landmark} while carried: "
                      f"{fo.start_spot_px:.1f} from the object's start spot, on the object in "
                      f"{100 * fo.carried_on_object:.0f} % of the frames")
+    if result.stored_codes:
+        lines += ["", "landmarks: the file's obs/landmarks, which encode_landmarks.py wrote with this checkpoint"]
     return "\n".join(lines)

@@ -9,6 +9,8 @@ gripper opening, fitted on the training demos (mask/train) and scored on held-ou
 pixels and the untrained architecture on the same split; plus landmark jitter between consecutive
 frames relative to their motion, and following: how far the landmark of the resting object is from it
 once the object is carried (px).
+A file that encode_landmarks.py wrote with this very checkpoint is probed on its stored codes
+(obs/landmarks) instead of running the encoder over every frame again.
 Writes the table to --out (default: probe.md beside the checkpoint), which must not exist yet, and
 with --picture PNG the following landmark's heatmaps on resting and carried held-out frames.
 """
