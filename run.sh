@@ -1,11 +1,11 @@
 #!/usr/bin/env bash
 # The main job, from a fresh clone: set up, then the whole pipeline on a small Lift default:
-# collect -> render -> encode -> probe the landmark encoder -> train IRIS on landmarks + proprioception ->
-# evaluate with live rendering -> report. The recipe of docs/results.md's Table I rows, smaller (fewer
-# demos and steps). Outputs go to runs/quickstart/ (override: OUT=dir ./run.sh).
+# collect -> render -> encode -> probe the landmark encoder -> train IRIS on landmarks relative to the
+# gripper + proprioception -> evaluate with live rendering -> report. The recipe of docs/results.md's
+# Table I rows, smaller (fewer demos and steps). Outputs go to runs/quickstart/ (override: OUT=dir ./run.sh).
 # ENCODER=train pretrains the landmark encoder here (LANDMARK_STEPS steps, CAMERA) instead of using the
 # shipped one (results/landmarks/lift.ckpt, 2000 steps on 137 demos). OBS=image: landmarks only;
-# OBS=image_relative: also each landmark's offset from the gripper (Table I's best Lift row, not the quickstart's).
+# OBS=image_proprio: landmarks + proprioception, without the offsets from the gripper.
 # Rerun after an interruption: every step resumes or skips what is done.
 set -euo pipefail
 cd "$(dirname "$0")"
@@ -15,7 +15,7 @@ DEMOS=${DEMOS:-60}
 ENCODER=${ENCODER:-results/landmarks/lift.ckpt}
 LANDMARK_STEPS=${LANDMARK_STEPS:-300}
 CAMERA=${CAMERA:-frontview_framed}   # with ENCODER=train; a given encoder renders its own camera
-OBS=${OBS:-image_proprio}
+OBS=${OBS:-image_relative}
 mkdir -p "$OUT"
 PY=.venv/bin/python
 [ -f "$OUT/demos.hdf5" ] || $PY scripts/collect_demos.py --task lift --num-demos "$DEMOS" --out "$OUT/demos.hdf5"
