@@ -276,6 +276,35 @@ def test_probe_reads_the_codes_encode_stored_with_the_same_checkpoint(trained, r
     assert not probe(encoder, encoded, progress=False).stored_codes
 
 
+def test_training_reads_the_codes_encode_stored_with_its_landmark_checkpoint(trained, rendered_lift_file, tmp_path):
+    """With --landmark-ckpt on a file encode_landmarks.py wrote with that checkpoint, training reads the stored
+    codes, which are what encoding its frames gives."""
+    from iris_vision.data.sequence import DataConfig, SequenceDataModule
+    from iris_vision.scripts import encode_landmarks
+
+    ckpt, encoded = trained / "landmarks.ckpt", tmp_path / "encoded.hdf5"
+    assert encode_landmarks.main(["--ckpt", str(ckpt), "--dataset", str(rendered_lift_file), "--out", str(encoded),
+                                  "--quiet"]) == 0
+    encoder = LandmarkEncoder.load(ckpt)
+
+    def data(path):
+        return SequenceDataModule(DataConfig(path=str(path), obs_mode="image", filter_key=None, landmark_ckpt=str(ckpt)),
+                                  encoder).seq
+
+    from_frames = data(rendered_lift_file)
+    assert torch.allclose(data(encoded).obs, from_frames.obs, atol=1e-5)
+    # the stored codes are what is read: reversed in time, training sees them reversed
+    with h5py.File(encoded, "r+") as f:
+        for name in from_frames.names:
+            for group in ("obs", "next_obs"):
+                codes = f[f"data/{name}/{group}/landmarks"]
+                codes[...] = codes[()][::-1]
+        # each demo's N + 1 observations: obs, then next_obs's last
+        codes = np.concatenate([np.concatenate([f[f"data/{n}/obs/landmarks"][()], f[f"data/{n}/next_obs/landmarks"][-1:]])
+                                for n in from_frames.names])
+    assert torch.equal(data(encoded).obs, torch.from_numpy(codes))
+
+
 def test_shading_changes_brightness_smoothly_and_differently_across_the_frame():
     from landmark.warps import random_shading
 

@@ -4,7 +4,7 @@ the record of a policy's inputs that every checkpoint keeps."""
 from __future__ import annotations
 
 import os
-from collections.abc import Iterable
+from collections.abc import Iterable, Mapping
 from dataclasses import asdict, dataclass
 
 import numpy as np
@@ -36,6 +36,13 @@ def mode_keys(mode: str) -> list[str] | None:
     proprio = list(robosuite_tasks.PROPRIO_KEYS)
     return {"image": [LANDMARK_KEY], "image_proprio": [LANDMARK_KEY, *proprio],
             "image_relative": [LANDMARK_KEY, RELATIVE_KEY, *proprio]}.get(mode)
+
+
+def codes_stored_by(data_attrs: Mapping, sha256: str | None) -> bool:
+    """Whether a file's obs/landmarks are the codes of the landmark checkpoint with this sha256, which
+    scripts/encode_landmarks.py records (data.attrs['landmark_ckpt_sha256']) when it encodes the file's own
+    frames: then they are read, rather than the encoder run over every frame again."""
+    return sha256 is not None and data_attrs.get("landmark_ckpt_sha256") == sha256
 
 
 def eef_projection(env_args: dict, camera: str | None, where: str | os.PathLike) -> np.ndarray:

@@ -31,6 +31,7 @@ from iris_vision.data.observations import (
     LANDMARK_KEY,
     RELATIVE_KEY,
     ObsSpec,
+    codes_stored_by,
     default_obs_keys,
     eef_projection,
     landmarks_to_eef,
@@ -273,6 +274,8 @@ class SequenceDataModule(L.LightningDataModule):
         projection = None
         if RELATIVE_KEY in keys:
             projection = eef_projection(env_args, camera, cfg.path)
+        if encoder is not None and codes_stored_by(data_attrs, sha):
+            encoder = None  # the file holds this encoder's codes of its frames (encode_landmarks.py): read them
         self.seq, dims, self.env_args = load_sequences(cfg.path, keys, cfg.filter_key, encoder, camera, cfg.obs_mode, projection)
         self.spec = ObsSpec(cfg.obs_mode, keys, dims, camera=camera, image_size=image_size, landmark_ckpt=ckpt,
                             landmark_sha256=sha, render_spec=render,

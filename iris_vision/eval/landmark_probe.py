@@ -27,7 +27,7 @@ import h5py
 import numpy as np
 import torch
 
-from iris_vision.data.observations import LANDMARK_KEY, eef_projection, landmarks_to_eef
+from iris_vision.data.observations import LANDMARK_KEY, codes_stored_by, eef_projection, landmarks_to_eef
 from iris_vision.data.robomimic_hdf5 import read, read_env_args
 from landmark import LandmarkEncoder
 from landmark.frames import Frames, load_frames, split_demos
@@ -136,12 +136,11 @@ def following_picture(encoder: LandmarkEncoder, frames: Frames, codes: np.ndarra
 
 def stored_codes(path: str | os.PathLike, demos: list[str], encoder: LandmarkEncoder,
                  frames: Frames) -> np.ndarray | None:
-    """obs/landmarks of `demos`, in `frames`' order, when scripts/encode_landmarks.py wrote them from these very
-    frames with this very checkpoint (its sha256 in data.attrs): then the encoder need not run again over every
-    frame. None otherwise (no codes, another checkpoint, or a demo whose code count is not its frame count)."""
+    """obs/landmarks of `demos`, in `frames`' order, where they are this encoder's (codes_stored_by); None otherwise,
+    or where a demo's code count is not its frame count."""
     with h5py.File(path, "r") as f:
         data = f["data"]
-        if encoder.sha256 is None or data.attrs.get("landmark_ckpt_sha256") != encoder.sha256:
+        if not codes_stored_by(data.attrs, encoder.sha256):
             return None
         obs = [data[d]["obs"] for d in demos]
         if any(LANDMARK_KEY not in o or len(o[LANDMARK_KEY]) != n for o, n in zip(obs, frames.lengths)):

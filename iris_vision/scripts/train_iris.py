@@ -50,7 +50,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--seed", type=int)
     p.add_argument("--max-steps", type=int)
     p.add_argument("--filter-key", help="train / valid / best_10 / best_50, or 'none' for all demos")
-    p.add_argument("--landmark-ckpt", help="image modes: compute landmarks from frames with this encoder")
+    p.add_argument("--landmark-ckpt", help="image modes: the landmark encoder (embedded in the policy); it encodes "
+                   "the frames, unless the file holds its codes (encode_landmarks.py)")
     p.add_argument("--out", required=True)
     p.add_argument("--resume", action="store_true")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
