@@ -251,40 +251,45 @@ def test_probe_scores_landmarks_beside_both_baselines(trained, rendered_lift_fil
     assert image.shape[0] == rows * (256 + 2) + 2 and image.shape[1] > 256  # each a frame, then its heatmap, 2x
 
 
-def test_probe_reads_the_codes_encode_stored_with_the_same_checkpoint(trained, rendered_lift_file, tmp_path):
-    """A file that encode_landmarks.py wrote with this checkpoint is probed on its stored codes, as the frames
-    it holds score; another checkpoint's codes are recomputed."""
-    from iris_vision.eval.landmark_probe import probe
+@pytest.fixture
+def encoded_lift_file(trained, rendered_lift_file, tmp_path):
+    """(the landmark checkpoint, the frames file encoded with it by encode_landmarks.py), anew for each test: they change it."""
     from iris_vision.scripts import encode_landmarks
 
     ckpt, encoded = trained / "landmarks.ckpt", tmp_path / "encoded.hdf5"
     assert encode_landmarks.main(["--ckpt", str(ckpt), "--dataset", str(rendered_lift_file), "--out", str(encoded),
                                   "--quiet"]) == 0
+    return ckpt, encoded
+
+
+def test_probe_reads_the_codes_encode_stored_with_the_same_checkpoint(encoded_lift_file, rendered_lift_file):
+    """A file that encode_landmarks.py wrote with this checkpoint is probed on its stored codes, as the frames
+    it holds score; another checkpoint's codes are recomputed."""
+    from iris_vision.eval.landmark_probe import probe
+
+    ckpt, encoded = encoded_lift_file
     encoder = LandmarkEncoder.load(ckpt)
     fresh, stored = probe(encoder, rendered_lift_file, progress=False), probe(encoder, encoded, progress=False)
     assert stored.stored_codes and not fresh.stored_codes
     for target, score in fresh.scores["landmarks"].items():
         assert stored.scores["landmarks"][target] == pytest.approx(score, abs=1e-4)
-    # the stored codes are what is scored: shuffled in time, they score otherwise
+    # the stored codes are what is scored: reversed in time, they score otherwise
     with h5py.File(encoded, "r+") as f:
         for name in f["data"]:
             codes = f[f"data/{name}/obs/landmarks"]
             codes[...] = codes[()][::-1]
-    shuffled = probe(encoder, encoded, progress=False)
-    assert shuffled.stored_codes and shuffled.scores["landmarks"]["eef"] != pytest.approx(fresh.scores["landmarks"]["eef"])
+    reversed_ = probe(encoder, encoded, progress=False)
+    assert reversed_.stored_codes and reversed_.scores["landmarks"]["eef"] != pytest.approx(fresh.scores["landmarks"]["eef"])
     encoder.sha256 = "another checkpoint"
     assert not probe(encoder, encoded, progress=False).stored_codes
 
 
-def test_training_reads_the_codes_encode_stored_with_its_landmark_checkpoint(trained, rendered_lift_file, tmp_path):
+def test_training_reads_the_codes_encode_stored_with_its_landmark_checkpoint(encoded_lift_file, rendered_lift_file):
     """With --landmark-ckpt on a file encode_landmarks.py wrote with that checkpoint, training reads the stored
     codes, which are what encoding its frames gives."""
     from iris_vision.data.sequence import DataConfig, SequenceDataModule
-    from iris_vision.scripts import encode_landmarks
 
-    ckpt, encoded = trained / "landmarks.ckpt", tmp_path / "encoded.hdf5"
-    assert encode_landmarks.main(["--ckpt", str(ckpt), "--dataset", str(rendered_lift_file), "--out", str(encoded),
-                                  "--quiet"]) == 0
+    ckpt, encoded = encoded_lift_file
     encoder = LandmarkEncoder.load(ckpt)
 
     def data(path):
