@@ -61,6 +61,25 @@ def test_states_env_args_and_seeded_resets(lift_env_args):
     env.close()
 
 
+def test_resets_do_not_warn_about_body_parts_the_robot_lacks(lift_env_args, caplog):
+    """robosuite reloads the controllers at every reset and warned, five lines each time, about the parts
+    a single arm lacks; those parts are dropped once, and the arm keeps its controller and gripper."""
+    env = RobosuiteEnv(lift_env_args)  # robosuite.make itself still warns once
+    caplog.clear()
+    with caplog.at_level("WARNING", logger="robosuite_logs"):
+        env.reset(seed=0)
+        env.reset(seed=1)
+    assert "does not have this component" not in caplog.text
+    robot = env.env.robots[0]
+    assert set(robot.composite_controller_config["body_parts"]) == {"right"}
+    assert set(robot.part_controller_config) == {"right", "right_gripper"}
+    eef = env.env._get_observations(force_update=True)["robot0_eef_pos"]
+    for _ in range(5):
+        env.step(np.array([1.0, 0, 0, 0, 0, 0, 0]))  # +x at full scale: the arm's controller moves it
+    assert env.env._get_observations(force_update=True)["robot0_eef_pos"][0] > eef[0] + 0.01
+    env.close()
+
+
 def test_replayed_frame_equals_live_frame(lift_env_args):
     """A frame rendered during a live rollout and the frame replayed from its stored (model, state)
     in a fresh environment agree: same renderer, same kinematics."""

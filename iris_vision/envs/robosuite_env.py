@@ -60,6 +60,17 @@ def _robosuite_kwargs(env_args: dict) -> dict:
     return {k: v for k, v in kwargs.items() if k in accepted}
 
 
+def _drop_parts_robots_lack(env) -> None:
+    """Remove from each robot's composite controller config the body parts it does not have (a single
+    arm's BASIC config names left, torso, head, base and legs too). robosuite skips them anyway, but
+    it reloads the controllers at every reset and logs five warnings each time, which bury a
+    collection's or an evaluation's progress."""
+    for robot in env.robots:
+        parts = robot.composite_controller_config.get("body_parts", {})
+        for name in [name for name in parts if not robot.has_part(name)]:
+            del parts[name]
+
+
 @contextlib.contextmanager
 def _seeded_default_rng(seed: int):
     """robosuite draws some model parameters (Lift's cube size, for one) from
@@ -123,6 +134,7 @@ class RobosuiteEnv:
         self.render_spec = render
         with _seeded_default_rng(model_seed):
             self.env = robosuite.make(env_args["env_name"], **_robosuite_kwargs(env_args))
+        _drop_parts_robots_lack(self.env)
         # Read the XML now: MjModel.get_xml() saves MuJoCo's *last parsed* XML, process-wide, so
         # after any other model is compiled (a render model, say) it would describe that one.
         self._xml = self.env.sim.model.get_xml()
