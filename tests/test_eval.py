@@ -284,6 +284,12 @@ def test_goal_trace_shows_the_proposals_and_the_value_pick_of_each_replanning(im
     # an --obs image policy observes no end effector: its goals cannot be traced against the object
     assert trace_script.main(["--ckpt", str(image_ckpt), "--steps", "3"]) == 2
     assert "does not observe robot0_eef_pos" in capsys.readouterr().err
+    # evaluate.py's goal_samples: M goals proposed per re-plan, and a bad M refused in one line
+    trace_goals(policy, seed=1000, steps=1, cfg=EvalConfig(goal_samples=2))
+    assert policy.last_proposal[0].shape == (1, 2, policy.spec.dim)
+    assert trace_script.main(["--ckpt", str(tmp_path / "run" / "policy.ckpt"), "--steps", "3", "--set", "goal_samples=2"]) == 0
+    assert trace_script.main(["--ckpt", str(tmp_path / "run" / "policy.ckpt"), "--steps", "3", "--set", "goal_samples=0"]) == 2
+    assert "goal_samples 0: must be a whole number, at least 1" in capsys.readouterr().err
 
 
 def test_grasp_spots_measure_where_the_gripper_went_down_against_the_resting_object(image_iris, tmp_path, capsys):

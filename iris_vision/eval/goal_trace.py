@@ -14,7 +14,7 @@ from iris_vision.envs import make_env
 from iris_vision.envs.robosuite_tasks import TRACE_KEY
 from iris_vision.eval.config import EvalConfig, EvaluationError
 from iris_vision.eval.landmark_probe import OBJECT_KEYS
-from iris_vision.eval.observer import Observer
+from iris_vision.eval.observer import Observer, with_goal_samples
 from iris_vision.eval.rollout import precision_autocast
 
 
@@ -34,13 +34,14 @@ def _cos(moves: np.ndarray, to_object: np.ndarray) -> np.ndarray:
 
 def trace_goals(policy, seed: int, steps: int, cfg: EvalConfig | None = None) -> list[GoalStep]:
     """One episode (instance `seed`) of `steps` steps, acting as the evaluator does (with `cfg`'s render
-    settings; default configs/eval.yaml's); a GoalStep per proposal."""
+    settings and goal_samples; default configs/eval.yaml's); a GoalStep per proposal."""
     if not hasattr(policy, "propose_goals") or not getattr(policy, "goal_vae", False):
         raise EvaluationError("goal traces need an IRIS policy with a goal cVAE (iris or iris_no_q)")
     if TRACE_KEY not in policy.spec.keys:
         raise EvaluationError(f"the policy does not observe {TRACE_KEY}, so its goals say nothing of where the gripper "
                               f"goes (it observes {policy.spec.keys}); trace a low_dim, image_proprio or image_relative policy")
     cfg = cfg or EvalConfig()
+    policy = with_goal_samples(policy, cfg.goal_samples)
     observer = Observer(policy, cfg)
     eef_cols = policy.spec.columns(TRACE_KEY)
     env = make_env(policy.env_args, render=observer.render if observer.image else None)
