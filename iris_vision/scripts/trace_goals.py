@@ -30,12 +30,12 @@ def main(argv: list[str] | None = None) -> int:
     if problem := below_minimum(args, steps=1):
         return fail(problem)
 
-    from iris_vision.eval.config import EVAL_FILE, EvaluationError, load_eval_config
+    from iris_vision.eval.config import EvaluationError, load_eval_config
     from iris_vision.eval.goal_trace import format_trace, trace_goals
     from iris_vision.eval.observer import load_source
 
     try:
-        cfg = load_eval_config(EVAL_FILE, args.overrides)
+        cfg = load_eval_config(overrides=args.overrides)  # configs/eval.yaml, then --set
         policy = load_source(args.ckpt)
         for seed in args.seed:
             print(format_trace(trace_goals(policy, seed, args.steps, cfg), seed) + "\n")
