@@ -21,6 +21,9 @@ no saving) and reports each epoch's time. Each side trains `repeats` blocks of `
 first block of `warmup` steps (robomimic: its first epoch); steps/s is the median block. Without
 --dataset, two scripted Lift demos are collected (iris_vision.scripts.collect_demos). Needs robomimic
 (pip install -e ".[robomimic]"); without it this side alone is measured and the output says so.
+It also prints the arithmetic ceiling: the FLOPs of one of this side's steps (step_flops) over the best
+rate this CPU multiplies matrices at in the training precision (gemm_rate), and the rate a 3x lead
+over robomimic would need.
 """
 
 from __future__ import annotations
@@ -28,6 +31,7 @@ from __future__ import annotations
 import argparse
 import functools
 import json
+import math
 import os
 import re
 import statistics
@@ -76,9 +80,48 @@ def torch_default_threads() -> int:
     return torch.get_num_threads()
 
 
+def _lstm_layer_flops(input, weight_ih, weight_hh, *args, out_shape=None, **kwargs) -> int:
+    """oneDNN's LSTM layer (aten.mkldnn_rnn_layer), which torch's flop counter has no formula for:
+    2 * (T * B) * 4H * (I + H), the input and recurrent GEMMs of every time step."""
+    gates, inputs = weight_ih
+    return 2 * (math.prod(input) // inputs) * gates * (inputs + weight_hh[1])
+
+
+def _lstm_layer_backward_flops(input, weight_ih, weight_hh, *args, out_shape=None, **kwargs) -> int:
+    """Its backward: twice the forward (the gradients of the inputs and of the weights), as the counter's mm rule."""
+    return 2 * _lstm_layer_flops(input, weight_ih, weight_hh)
+
+
+def lstm_flop_formulas() -> dict:
+    import torch
+
+    return {torch.ops.aten.mkldnn_rnn_layer: _lstm_layer_flops,
+            torch.ops.aten.mkldnn_rnn_layer_backward: _lstm_layer_backward_flops}
+
+
+def gemm_rate(precision: str, threads: int, n: int = 2048, repeats: int = 5) -> float:
+    """FLOP/s of this CPU's best square (n x n) matrix product in the training precision, on `threads`
+    threads, best of `repeats`: an upper bound on the rate any training step here computes at."""
+    import torch
+
+    dtype = torch.bfloat16 if precision.startswith("bf16") else torch.float32
+    previous = torch.get_num_threads()
+    torch.set_num_threads(threads)
+    a, b = torch.randn(n, n, dtype=dtype), torch.randn(n, n, dtype=dtype)
+    torch.mm(a, b)  # warm-up: the library's first call plans its kernels
+    best = math.inf
+    for _ in range(repeats):
+        start = time.perf_counter()
+        torch.mm(a, b)
+        best = min(best, time.perf_counter() - start)
+    torch.set_num_threads(previous)
+    return 2 * n**3 / best
+
+
 def train_rates(algo: str, dataset: Path, obs_mode: str, steps: int, warmup: int, repeats: int, overrides: list[str] = (),
                 threads: int | None = None, profile: bool = False, patch=None) -> tuple[list[float], dict]:
-    """This project's training through the real Trainer and data module: steps/s per block.
+    """This project's training through the real Trainer and data module: steps/s per block, and in the
+    info dict `step_flops`, the FLOPs of one step (its second, inside the warm-up; torch's flop counter).
     `patch(model)` changes the built model before training (--levers: the code before a lever)."""
     import lightning as L
     import torch
@@ -101,16 +144,25 @@ def train_rates(algo: str, dataset: Path, obs_mode: str, steps: int, warmup: int
     if patch is not None:
         patch(model)
 
+    if warmup < 2:
+        raise ValueError(f"--warmup {warmup}: at least 2 (the second step is counted for its FLOPs, untimed)")
+    from torch.utils.flop_counter import FlopCounterMode
+
     class Clock(L.Callback):
         stamps: list[float] = []
         prof = None
+        flops = FlopCounterMode(display=False, custom_mapping=lstm_flop_formulas())
 
-        def on_train_batch_start(self, trainer, *args):
+        def on_train_batch_start(self, trainer, pl_module, batch, batch_idx):
+            if batch_idx == 1:
+                self.flops.__enter__()
             if profile and trainer.global_step == warmup:
                 self.prof = torch.profiler.profile(activities=[torch.profiler.ProfilerActivity.CPU])
                 self.prof.__enter__()
 
-        def on_train_batch_end(self, trainer, *args):
+        def on_train_batch_end(self, trainer, pl_module, outputs, batch, batch_idx):
+            if batch_idx == 1:
+                self.flops.__exit__(None, None, None)
             self.stamps.append(time.perf_counter())
 
     clock = Clock()
@@ -122,7 +174,8 @@ def train_rates(algo: str, dataset: Path, obs_mode: str, steps: int, warmup: int
     if clock.prof is not None:
         clock.prof.__exit__(None, None, None)
         print(clock.prof.key_averages().table(sort_by="self_cpu_time_total", row_limit=30))
-    return block_rates(clock.stamps, warmup, steps), {"precision": precision, "threads": torch.get_num_threads()}
+    return block_rates(clock.stamps, warmup, steps), {"precision": precision, "threads": torch.get_num_threads(),
+                                                      "step_flops": clock.flops.get_total_flops()}
 
 
 # --- robomimic ------------------------------------------------------------------------------
@@ -192,6 +245,7 @@ def against_robomimic(args, work: Path) -> None:
         print("robomimic is NOT installed: no ratio measured. Install it beside this project's pins with\n"
               "  pip install -e '.[robomimic]'   (or: pip install --no-deps robomimic==0.3.0 tensorboardX termcolor egl_probe)")
         print(f"| this project's IRIS | {statistics.median(ours):.2f} steps/s | robomimic: not installed |")
+        print_ceiling(o_info, robomimic_rate=None)
         return
     theirs, r_info = robomimic_rates(dataset, args.steps, args.repeats, args.threads, work)
     print(f"robomimic 0.3.0's IRIS ({r_info['precision']}, {r_info['threads']} threads, its train.py): "
@@ -203,6 +257,19 @@ def against_robomimic(args, work: Path) -> None:
     print(f"| this project's IRIS | {a:.2f} | {o_info['precision']} | {o_info['threads']} |")
     print(f"| robomimic 0.3.0 IRIS | {b:.2f} | {r_info['precision']} | {r_info['threads']} |")
     print(f"| ratio (this / robomimic) | {a / b:.2f}x | | |")
+    print_ceiling(o_info, robomimic_rate=b)
+
+
+def print_ceiling(info: dict, robomimic_rate: float | None) -> None:
+    """How fast this side's step could run here at all: its FLOPs at this CPU's best GEMM rate."""
+    rate = gemm_rate(info["precision"], info["threads"])
+    flops = info["step_flops"]
+    line = (f"\narithmetic ceiling: one step is {flops / 1e9:.1f} GFLOP; this CPU's best {info['precision']} GEMM "
+            f"(2048^3, {info['threads']} thread(s)) runs at {rate / 1e9:.0f} GFLOP/s, so at most {rate / flops:.2f} steps/s")
+    if robomimic_rate:
+        line += (f", {rate / flops / robomimic_rate:.2f}x robomimic; 3x robomimic ({3 * robomimic_rate:.2f} steps/s) "
+                 f"needs {3 * robomimic_rate * flops / 1e9:.0f} GFLOP/s")
+    print(line)
 
 
 def per_critic_matmuls(model) -> None:

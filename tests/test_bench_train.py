@@ -34,3 +34,15 @@ def test_robomimic_runs_its_default_iris_on_our_keys_without_rollouts(tmp_path):
     assert a["value_planner"]["value"]["critic"]["layer_dims"] == ours["critic"]["hidden"]
     assert a["value_planner"]["planner"]["vae"]["encoder_layer_dims"] == ours["goal"]["hidden"]
     assert t["batch_size"] == load_config("iris")["train"]["batch_size"] and t["seq_length"] == ours["horizon"]
+
+
+def test_the_step_flop_count_includes_the_lstm_layers_torch_cannot_count():
+    import torch
+    from torch.utils.flop_counter import FlopCounterMode
+
+    lstm, x = torch.nn.LSTM(5, 7, num_layers=2, batch_first=True), torch.randn(3, 4, 5, requires_grad=True)
+    with FlopCounterMode(display=False, custom_mapping=bench_train.lstm_flop_formulas()) as counter:
+        lstm(x)[0].sum().backward()
+    steps, gates = 3 * 4, 4 * 7  # (B * T) rows through each layer's 4H gates
+    forward = 2 * steps * gates * (5 + 7) + 2 * steps * gates * (7 + 7)
+    assert counter.get_total_flops() == 3 * forward  # forward, then twice it backward
