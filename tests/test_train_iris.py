@@ -220,3 +220,28 @@ def test_num_threads_null_is_torch_s_default_shared_out_under_cpu_ddp():
     assert intra_op_threads({**one, "num_threads": 3}) == 3
     assert intra_op_threads({**one, "devices": 2, "strategy": "ddp"}) == max(1, cores // 2)
     assert intra_op_threads({**one, "devices": 2, "strategy": "ddp", "accelerator": "gpu"}) == cores
+
+
+def _learning_rates(path):
+    groups = torch.load(path, map_location="cpu", weights_only=True)["optimizer_states"][0]["param_groups"]
+    return np.array([g["lr"] for g in groups])
+
+
+def test_cosine_schedule_ends_every_network_at_zero_and_stretches_on_resume(lines, tmp_path, capsys):
+    def run(out, *extra):
+        return train_iris.main(["--dataset", str(lines), "--algo", "iris", "--out", str(tmp_path / out), "--max-steps", "10",
+                                *SMALL, *extra])
+
+    assert run("constant") == 0  # robomimic's default: every network keeps its configured rate
+    initial = _learning_rates(tmp_path / "constant" / "checkpoints" / "last.ckpt")
+    assert len(initial) == 4 and _learning_rates(tmp_path / "constant" / "checkpoints" / "step_5.ckpt") == pytest.approx(initial)
+    assert run("cosine", "--set", "algo.lr_schedule=cosine") == 0
+    assert _learning_rates(tmp_path / "cosine" / "checkpoints" / "step_5.ckpt") == pytest.approx(initial / 2)  # halfway
+    assert _learning_rates(tmp_path / "cosine" / "checkpoints" / "last.ckpt") == pytest.approx(0 * initial, abs=1e-12)
+    resume = ["--dataset", str(lines), "--out", str(tmp_path / "cosine"), "--resume", "--max-steps", "20", "--quiet"]
+    assert train_iris.main(resume) == 0  # the schedule follows the new last step
+    three_quarters = initial * 0.5 * (1 + np.cos(np.pi * 0.75))
+    assert _learning_rates(tmp_path / "cosine" / "checkpoints" / "step_15.ckpt") == pytest.approx(three_quarters)
+    assert _learning_rates(tmp_path / "cosine" / "checkpoints" / "last.ckpt") == pytest.approx(0 * initial, abs=1e-12)
+    assert run("bad", "--set", "algo.lr_schedule=linear") == 2
+    assert "algo.lr_schedule='linear'" in capsys.readouterr().err

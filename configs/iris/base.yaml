@@ -25,7 +25,9 @@ rollout:                  # train.eval_every > 0 (scripts/train_iris.py): the ev
   episodes: 20
   horizon: 400
   num_envs: 10            # episodes stepped together (policy calls batched across them)
-algo:                     # speed settings every algorithm reads (they change what is learnt by float rounding only)
+algo:                     # settings every algorithm reads
+  lr_schedule: constant   # robomimic's; cosine: every network's learning rate falls to 0 at train.max_steps
+  # speed settings (they change what is learnt by float rounding only)
   fused_adam: true        # one fused Adam kernel per parameter group (false: torch's per-tensor loop)
   # Under bf16-mixed, networks kept in fp32 (per-layer precision): actor, goals, value (online critics
   # and action VAE, batch 100), value_target (batch 100 x target samples). value: bf16 loses on

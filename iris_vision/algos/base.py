@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import contextlib
 import hashlib
+import math
 import os
 import tempfile
 from pathlib import Path
@@ -68,7 +69,22 @@ class PolicyModule(L.LightningModule):
         groups = [{"params": list(m.parameters()), "lr": float(lr)} for m, lr in self.param_groups()]
         # fused: one kernel per parameter group instead of ~10 small ops per tensor (the per-tensor
         # loop took ~20 % of an IRIS step at robomimic's sizes); the same update to float rounding.
-        return torch.optim.Adam(groups, fused=bool(self.cfg.get("fused_adam", True)))
+        opt = torch.optim.Adam(groups, fused=bool(self.cfg.get("fused_adam", True)))
+        schedule = self.cfg.get("lr_schedule", "constant")
+        if schedule == "constant":
+            return opt
+        if schedule != "cosine":
+            raise ValueError(f"algo.lr_schedule={schedule!r}: choose constant or cosine")
+        if not self.trainer.max_steps or self.trainer.max_steps < 1:
+            raise ValueError(f"algo.lr_schedule=cosine needs train.max_steps > 0 (got {self.trainer.max_steps}): "
+                             "the schedule ends there")
+
+        def cosine(step: int) -> float:  # read at every step: a resumed run with more steps stretches it
+            return 0.5 * (1.0 + math.cos(math.pi * min(step / self.trainer.max_steps, 1.0)))
+
+        # Every network's rate falls to 0 at the last step, so the final checkpoint, which the protocol
+        # tests, is not one draw of a policy still moving at the full rate.
+        return {"optimizer": opt, "lr_scheduler": torch.optim.lr_scheduler.LambdaLR(opt, cosine)}
 
     def precision(self, network: str):
         """Context for one network's forward pass: autocast off (fp32) when `network` is listed in
@@ -85,6 +101,9 @@ class PolicyModule(L.LightningModule):
         with torch.autocast(self.device.type, enabled=False):
             self.manual_backward(loss)
         opt.step()
+        schedule = self.lr_schedulers()  # manual optimisation: Lightning leaves the stepping to us
+        if schedule is not None:
+            schedule.step()
 
     # --- acting -----------------------------------------------------------------------------
     def reset(self) -> None:
