@@ -153,15 +153,15 @@ def train_rates(algo: str, dataset: Path, obs_mode: str, steps: int, warmup: int
         prof = None
         flops = FlopCounterMode(display=False, custom_mapping=lstm_flop_formulas())
 
-        def on_train_batch_start(self, trainer, pl_module, batch, batch_idx):
-            if batch_idx == 1:
+        def on_train_batch_start(self, trainer, *args):
+            if trainer.global_step == 1:  # gradient steps, not batch_idx, which restarts every epoch
                 self.flops.__enter__()
             if profile and trainer.global_step == warmup:
                 self.prof = torch.profiler.profile(activities=[torch.profiler.ProfilerActivity.CPU])
                 self.prof.__enter__()
 
-        def on_train_batch_end(self, trainer, pl_module, outputs, batch, batch_idx):
-            if batch_idx == 1:
+        def on_train_batch_end(self, trainer, *args):
+            if trainer.global_step == 2:
                 self.flops.__exit__(None, None, None)
             self.stamps.append(time.perf_counter())
 
