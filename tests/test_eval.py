@@ -256,6 +256,61 @@ def test_image_relative_policy_sees_each_landmark_from_the_gripper_as_trained(im
                                     / (np.r_[eef, 1] @ np.asarray(dm.spec.projection).T)[2]).ravel(), atol=1e-5)
 
 
+def test_cube_yaw_to_eef_is_the_yaw_difference_mod_90_degrees_from_the_two_quaternions():
+    import robosuite.utils.transform_utils as T
+
+    from iris_vision.data.observations import cube_yaw_to_eef
+
+    def turned(yaw_deg, base=(0.0, 0.0, 0.0, 1.0)):  # a yaw about world z, after `base` (xyzw)
+        return T.quat_multiply(T.axisangle2quat(np.array([0.0, 0.0, np.radians(yaw_deg)])), np.asarray(base))
+
+    down = T.axisangle2quat(np.array([np.pi, 0.0, 0.0]))  # the gripper pointing at the table, as robosuite's Panda
+    gripper = np.stack([turned(30, down)] * 4)
+    cube = np.stack([turned(a) for a in (30, 120, -60, 52.5)])  # square to the fingers three ways, then 22.5 deg off
+    assert np.allclose(cube_yaw_to_eef(cube, gripper), [[0, 1], [0, 1], [0, 1], [1, 0]], atol=1e-6)
+
+
+def test_a_low_dim_policy_derives_the_cube_yaw_live_as_in_training(random_lift_file, tmp_path):
+    import h5py
+
+    from iris_vision.algos import load_policy
+    from iris_vision.data.observations import CUBE_YAW_KEY, cube_yaw_to_eef
+    from iris_vision.data.robomimic_hdf5 import DatasetError
+    from iris_vision.data.sequence import DataConfig, SequenceDataModule
+    from iris_vision.envs.robosuite_env import RobosuiteEnv
+    from iris_vision.eval.observer import Observer
+    from iris_vision.training.run import train
+
+    from iris_helpers import tiny_config, write_lines
+
+    cfg = tiny_config("bc_rnn", max_steps=2)
+    keys = ["robot0_eef_pos", "cube_pos", CUBE_YAW_KEY]
+    cfg["data"]["obs_keys"] = keys
+    train(cfg, random_lift_file, tmp_path / "run", progress=False)
+    ckpt = tmp_path / "run" / "policy.ckpt"
+    policy = load_policy(ckpt)
+    assert policy.spec.keys == keys and policy.spec.dims == [3, 3, 2]
+    ev = evaluate(str(ckpt), EvalConfig(episodes=1, num_envs=1, workers=0, horizon=3, progress=False))
+    assert [e.length for e in ev.episodes] == [3] and ev.metrics["errors"] == 0
+
+    # Live: read from the simulator's quaternions (the step observation holds no such key)
+    observer = Observer(policy, EvalConfig())
+    env = RobosuiteEnv(policy.env_args)
+    raw = env.reset(seed=1000)
+    env.close()
+    assert CUBE_YAW_KEY not in raw
+    x = policy.flat_obs(observer.observe([env], [raw])[0]).numpy()[0]
+    assert np.allclose(x[6:], cube_yaw_to_eef(raw["cube_quat"][None], raw["robot0_eef_quat"][None])[0], atol=1e-6)
+    # Training: from the file's quaternions, row by row
+    dm = SequenceDataModule(DataConfig(path=str(random_lift_file), obs_keys=keys, filter_key=None))
+    with h5py.File(random_lift_file, "r") as f:
+        obs = f["data/demo_0/obs"]
+        want = cube_yaw_to_eef(obs["cube_quat"][()], obs["robot0_eef_quat"][()])
+    assert np.allclose(dm.seq.obs[:len(want), 6:].numpy(), want, atol=1e-6)
+    with pytest.raises(DatasetError, match=r"has no observation 'cube_quat'"):
+        SequenceDataModule(DataConfig(path=str(write_lines(tmp_path / "l.hdf5")), obs_keys=[CUBE_YAW_KEY]))
+
+
 def test_goal_trace_shows_the_proposals_and_the_value_pick_of_each_replanning(image_iris, rendered_lift_file, tmp_path, capsys):
     import torch
 

@@ -24,7 +24,7 @@ import torch
 
 from iris_common.files import file_sha256
 from iris_vision.algos import algo_class
-from iris_vision.data.observations import EEF_POS_KEY, LANDMARK_KEY, RELATIVE_KEY, ObsSpec, landmarks_to_eef
+from iris_vision.data.observations import DERIVED_INPUTS, LANDMARK_KEY, ObsSpec, derive
 from landmark.checkpoints import CheckpointError, load_checkpoint
 
 EMBED_ENCODER_MAX_BYTES = 20 * 1024 * 1024
@@ -120,10 +120,11 @@ class PolicyModule(L.LightningModule):
         else:
             if self.spec.image and LANDMARK_KEY not in obs:  # image_proprio's low-dim keys stay beside the landmarks
                 obs = {**obs, LANDMARK_KEY: self.encoder(obs[f"{self.spec.camera}_image"])}
-            if RELATIVE_KEY in self.spec.keys and RELATIVE_KEY not in obs:  # derived, as in training (data/sequence.py)
-                if EEF_POS_KEY not in obs:
-                    raise KeyError(f"observation lacks '{EEF_POS_KEY}'; this policy observes {self.spec.keys}")
-                obs = {**obs, RELATIVE_KEY: landmarks_to_eef(obs[LANDMARK_KEY], obs[EEF_POS_KEY], self.spec.projection)}
+            for key in [k for k in self.spec.keys if k in DERIVED_INPUTS and k not in obs]:  # as in training (data/sequence.py)
+                for needed in DERIVED_INPUTS[key]:
+                    if needed not in obs:
+                        raise KeyError(f"observation lacks '{needed}' (for '{key}'); this policy observes {self.spec.keys}")
+                obs = {**obs, key: derive(key, obs, self.spec.projection)}
             parts = []
             for key, width in zip(self.spec.keys, self.spec.dims):
                 if key not in obs:

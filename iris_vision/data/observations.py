@@ -21,6 +21,12 @@ LANDMARK_KEY = "landmarks"
 # robot's eef position and the camera (never stored): robosuite's Can_to_robot0_eef_pos, in the image.
 RELATIVE_KEY = "landmarks_to_eef"
 EEF_POS_KEY = robosuite_tasks.TRACE_KEY
+# The cube's yaw relative to the gripper's, as (sin 4d, cos 4d) of their difference d (never stored). A cube
+# looks the same every quarter turn, and the demos turn the gripper to d = 0 mod 90 degrees before closing:
+# from cube_quat and robot0_eef_quat that target repeats four times over a turn, here it is one smooth value.
+CUBE_YAW_KEY = "cube_yaw_to_eef"
+# Keys computed from others, never read from a file or a step: each one's inputs (derive() computes them).
+DERIVED_INPUTS = {RELATIVE_KEY: (LANDMARK_KEY, EEF_POS_KEY), CUBE_YAW_KEY: ("cube_quat", "robot0_eef_quat")}
 # What a policy observes (`--obs`): low-dim state keys; landmarks of frames only (the paper's
 # setting); landmarks plus the robot's proprioception; or those plus each landmark relative to the gripper.
 OBS_MODES = ("low_dim", "image", "image_proprio", "image_relative")
@@ -72,6 +78,30 @@ def landmarks_to_eef(landmarks, eef_pos, projection) -> np.ndarray:
     image = np.concatenate([eef_pos, np.ones((len(eef_pos), 1))], 1) @ np.asarray(projection, np.float64).T
     xy = (image[:, :2] / image[:, 2:]).astype(np.float32)
     return (landmarks.reshape(len(landmarks), -1, 2) - xy[:, None]).reshape(landmarks.shape)
+
+
+def yaw(quat_xyzw) -> np.ndarray:
+    """(N,) angle about the world's z axis of each orientation's x axis (robosuite's xyzw quaternions, N x 4)."""
+    x, y, z, w = np.asarray(quat_xyzw, np.float64).T
+    return np.arctan2(2 * (x * y + z * w), 1 - 2 * (y * y + z * z))
+
+
+def cube_yaw_to_eef(cube_quat, eef_quat) -> np.ndarray:
+    """(N, 2) CUBE_YAW_KEY: sin and cos of 4 x (the cube's yaw - the gripper's), 0 and 1 when a face is square to the fingers."""
+    d = 4 * (yaw(cube_quat) - yaw(eef_quat))
+    return np.stack([np.sin(d), np.cos(d)], 1).astype(np.float32)
+
+
+def read_keys(keys: Iterable[str]) -> list[str]:
+    """The keys to read (from a file or a step) for observing `keys`: each derived key replaced by its inputs."""
+    return list(dict.fromkeys(k for key in keys for k in DERIVED_INPUTS.get(key, (key,))))
+
+
+def derive(key: str, obs: Mapping[str, np.ndarray], projection=None) -> np.ndarray:
+    """A DERIVED_INPUTS key from its inputs in `obs` (N rows each); RELATIVE_KEY needs the camera's `projection`."""
+    if key == RELATIVE_KEY:
+        return landmarks_to_eef(obs[LANDMARK_KEY], obs[EEF_POS_KEY], projection)
+    return cube_yaw_to_eef(*(obs[k] for k in DERIVED_INPUTS[key]))
 
 
 def default_obs_keys(env_args: dict, stored: Iterable[str] = ()) -> list[str]:

@@ -26,16 +26,17 @@ from torch.utils.data import DataLoader, IterableDataset
 
 from iris_common.files import file_sha256
 from iris_vision.data.observations import (
-    EEF_POS_KEY,
+    DERIVED_INPUTS,
     IMAGE_MODES,
     LANDMARK_KEY,
     RELATIVE_KEY,
     ObsSpec,
     codes_stored_by,
     default_obs_keys,
+    derive,
     eef_projection,
-    landmarks_to_eef,
     mode_keys,
+    read_keys,
 )
 from iris_vision.data.robomimic_hdf5 import (
     DatasetError,
@@ -138,8 +139,8 @@ def load_sequences(
     projection: np.ndarray | None = None,
 ) -> tuple[Sequences, list[int], dict]:
     """Read a split into tensors. Returns the sequences, each key's width, and the file's env_args.
-    With `encoder`, the landmark key is computed from `obs/<camera>_image` instead of read; RELATIVE_KEY
-    is computed from the landmarks and the eef position with `projection`.
+    With `encoder`, the landmark key is computed from `obs/<camera>_image` instead of read; derived keys
+    (observations.DERIVED_INPUTS) from their inputs, RELATIVE_KEY with the camera's `projection`.
     `mode` (the observation mode) only shapes the fix a missing key's error suggests."""
     with open_dataset(path) as f:
         env_args = read_env_args(f)
@@ -148,15 +149,12 @@ def load_sequences(
             raise DatasetError(path, f"filter key '{filter_key}' lists no demos", "choose another --filter-key",
                                key=f"mask/{filter_key}")
         obs_rows, acts, rews, dones, lengths, dims = [], [], [], [], [], None
-        # What each demo reads: the stored keys, and for a derived RELATIVE_KEY what it is computed from
-        read_keys = dict.fromkeys([k for k in spec_keys if k != RELATIVE_KEY]
-                                  + ([LANDMARK_KEY, EEF_POS_KEY] if RELATIVE_KEY in spec_keys else []))
+        stored = read_keys(spec_keys)  # a derived key (DERIVED_INPUTS) is computed from what it is made of
         for name in names:
             g = f["data"][name]
             rows = {k: _encode_frames(g, path, name, camera, encoder) if (encoder is not None and k == LANDMARK_KEY)
-                    else _read_obs(g, path, name, k, mode) for k in read_keys}
-            if RELATIVE_KEY in spec_keys:
-                rows[RELATIVE_KEY] = landmarks_to_eef(rows[LANDMARK_KEY], rows[EEF_POS_KEY], projection)
+                    else _read_obs(g, path, name, k, mode) for k in stored}
+            rows.update({k: derive(k, rows, projection) for k in spec_keys if k in DERIVED_INPUTS})
             parts = [rows[k] for k in spec_keys]
             widths = [p.shape[1] for p in parts]
             if dims is None:

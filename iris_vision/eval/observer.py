@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 
 from iris_vision.algos import load_policy
-from iris_vision.data.observations import IMAGE_MODES, LANDMARK_KEY, OBS_MODES, RELATIVE_KEY, ROBOMIMIC_KEY_ALIASES
+from iris_vision.data.observations import IMAGE_MODES, LANDMARK_KEY, OBS_MODES, ROBOMIMIC_KEY_ALIASES, read_keys
 from iris_vision.eval.config import EvalConfig, EvaluationError
 
 PolicySource = str | os.PathLike | Callable[[], Any]  # a checkpoint, or a picklable factory
@@ -83,8 +83,8 @@ class Observer:
 
         spec = policy.spec
         self.image = check_obs_mode(spec, cfg.obs) in IMAGE_MODES
-        # From the step observation: all but the landmarks and what the policy derives from them (RELATIVE_KEY)
-        self.low_dim_keys = [k for k in spec.keys if not (self.image and k in (LANDMARK_KEY, RELATIVE_KEY))]
+        # From the step observation: all but the landmarks, and for a derived key what it is made of (the policy derives it)
+        self.low_dim_keys = [k for k in read_keys(spec.keys) if not (self.image and k == LANDMARK_KEY)]
         self.aliases = ROBOMIMIC_KEY_ALIASES  # a policy trained on robomimic's files names some keys its way
         # The landmark part of an observation vector, e.g. of IRIS's held goal (for the videos' goal marks)
         self.landmark_cols = spec.columns(LANDMARK_KEY) if self.image else None
