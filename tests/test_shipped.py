@@ -1,7 +1,8 @@
 """What results/ ships: the landmark encoders load weights-only and read live frames of their camera; the
 policies are small and carry their encoder; the Lift policies act in the simulator from live-rendered frames
-and lift the cube; the Can state policy puts the can in its bin; the three image policies that fail most
-instances (Can from landmarks, with and without proprioception, and Lift from landmarks alone) act from live frames."""
+and lift the cube, as does the Lift state policy; the Can state policy puts the can in its bin; the three
+image policies that fail most instances (Can from landmarks, with and without proprioception, and Lift from
+landmarks alone) act from live frames."""
 
 import numpy as np
 import pytest
@@ -18,6 +19,7 @@ from conftest import ROOT
 
 POLICY = ROOT / "results" / "policies" / "lift_image_proprio_iris.ckpt"
 RELATIVE_POLICY = ROOT / "results" / "policies" / "lift_image_relative_iris.ckpt"
+LIFT_STATE_POLICY = ROOT / "results" / "policies" / "lift_lowdim_iris.ckpt"
 CAN_STATE_POLICY = ROOT / "results" / "policies" / "can_lowdim_iris.ckpt"
 CAN_IMAGE_POLICY = ROOT / "results" / "policies" / "can_image_proprio_iris.ckpt"
 CAN_LANDMARKS_ONLY_POLICY = ROOT / "results" / "policies" / "can_image_iris.ckpt"
@@ -46,12 +48,12 @@ def test_shipped_encoder_reads_live_frames_of_its_camera(task):
 # protocol's: 500 / 700). One success of the three is asked for, not one given instance: how many steps an
 # instance takes changes with the CPU (physics, rasteriser and torch round differently by instruction set).
 # Instance 1000 alone: Lift image_proprio 84 steps on the AMX machine, 443 on an AVX2 AMD EPYC; Lift
-# image_relative 171 (90 in the table's groups of 5); Can state 192 (199 in groups of 25).
+# image_relative 171 (90 in the table's groups of 5); Lift state 100 (groups of 25); Can state 192 (199 in groups of 25).
 @pytest.mark.parametrize(("policy", "obs", "horizon"), [(POLICY, "image_proprio", 150), (RELATIVE_POLICY, "image_relative", 300),
-                                                        (CAN_STATE_POLICY, "low_dim", 400)],
-                         ids=["lift_image_proprio", "lift_image_relative", "can_low_dim"])
+                                                        (LIFT_STATE_POLICY, "low_dim", 300), (CAN_STATE_POLICY, "low_dim", 400)],
+                         ids=["lift_image_proprio", "lift_image_relative", "lift_low_dim", "can_low_dim"])
 def test_shipped_policy_solves_test_instances(policy, obs, horizon):
-    """The Lift policies lift the cube from live-rendered frames; the Can state policy puts the can in its bin."""
+    """The Lift policies lift the cube, from live-rendered frames or from state; the Can state policy puts the can in its bin."""
     cfg = EvalConfig(episodes=3, seed=1000, horizon=horizon, workers=0, num_envs=3, obs=obs, progress=False)
     ev = evaluate(str(policy), cfg)
     assert all(e.error is None for e in ev.episodes) and any(e.success for e in ev.episodes), ev.episodes
@@ -59,7 +61,7 @@ def test_shipped_policy_solves_test_instances(policy, obs, horizon):
 
 def test_shipped_policies_are_small_and_image_policies_embed_their_encoder():
     policies = sorted((ROOT / "results" / "policies").glob("*.ckpt"))
-    assert {POLICY, RELATIVE_POLICY, CAN_STATE_POLICY, CAN_IMAGE_POLICY, CAN_LANDMARKS_ONLY_POLICY,
+    assert {POLICY, RELATIVE_POLICY, LIFT_STATE_POLICY, CAN_STATE_POLICY, CAN_IMAGE_POLICY, CAN_LANDMARKS_ONLY_POLICY,
             LANDMARKS_ONLY_POLICY} <= set(policies)
     for path in policies:
         assert path.stat().st_size <= 15 * 2**20, path.name
