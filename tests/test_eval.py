@@ -297,9 +297,9 @@ def test_a_low_dim_policy_derives_the_cube_yaw_live_as_in_training(random_lift_f
     observer = Observer(policy, EvalConfig())
     env = RobosuiteEnv(policy.env_args)
     raw = env.reset(seed=1000)
+    x = policy.flat_obs(observer.observe([env], [raw])[0]).numpy()[0]
     env.close()
     assert CUBE_YAW_KEY not in raw
-    x = policy.flat_obs(observer.observe([env], [raw])[0]).numpy()[0]
     assert np.allclose(x[6:], cube_yaw_to_eef(raw["cube_quat"][None], raw["robot0_eef_quat"][None])[0], atol=1e-6)
     # Training: from the file's quaternions, row by row
     dm = SequenceDataModule(DataConfig(path=str(random_lift_file), obs_keys=keys, filter_key=None))
