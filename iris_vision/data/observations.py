@@ -80,15 +80,9 @@ def landmarks_to_eef(landmarks, eef_pos, projection) -> np.ndarray:
     return (landmarks.reshape(len(landmarks), -1, 2) - xy[:, None]).reshape(landmarks.shape)
 
 
-def yaw(quat_xyzw) -> np.ndarray:
-    """(N,) angle about the world's z axis of each orientation's x axis (robosuite's xyzw quaternions, N x 4)."""
-    x, y, z, w = np.asarray(quat_xyzw, np.float64).T
-    return np.arctan2(2 * (x * y + z * w), 1 - 2 * (y * y + z * z))
-
-
 def cube_yaw_to_eef(cube_quat, eef_quat) -> np.ndarray:
     """(N, 2) CUBE_YAW_KEY: sin and cos of 4 x (the cube's yaw - the gripper's), 0 and 1 when a face is square to the fingers."""
-    d = 4 * (yaw(cube_quat) - yaw(eef_quat))
+    d = 4 * (robosuite_tasks.yaw(cube_quat) - robosuite_tasks.yaw(eef_quat))
     return np.stack([np.sin(d), np.cos(d)], 1).astype(np.float32)
 
 
@@ -99,9 +93,12 @@ def read_keys(keys: Iterable[str]) -> list[str]:
 
 def derive(key: str, obs: Mapping[str, np.ndarray], projection=None) -> np.ndarray:
     """A DERIVED_INPUTS key from its inputs in `obs` (N rows each); RELATIVE_KEY needs the camera's `projection`."""
+    inputs = [obs[k] for k in DERIVED_INPUTS[key]]
     if key == RELATIVE_KEY:
-        return landmarks_to_eef(obs[LANDMARK_KEY], obs[EEF_POS_KEY], projection)
-    return cube_yaw_to_eef(*(obs[k] for k in DERIVED_INPUTS[key]))
+        return landmarks_to_eef(*inputs, projection)
+    if key == CUBE_YAW_KEY:
+        return cube_yaw_to_eef(*inputs)
+    raise KeyError(f"derived key {key!r} has inputs in DERIVED_INPUTS but no formula in derive()")
 
 
 def default_obs_keys(env_args: dict, stored: Iterable[str] = ()) -> list[str]:

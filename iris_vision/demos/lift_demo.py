@@ -12,7 +12,8 @@ from __future__ import annotations
 import numpy as np
 
 from iris_vision.data.robomimic_hdf5 import Demo
-from iris_vision.demos.scripted import CLOSE, OPEN, ScriptedDemonstrator, wrap_angle, yaw_of
+from iris_vision.demos.scripted import CLOSE, OPEN, ScriptedDemonstrator, wrap_angle
+from iris_vision.envs import robosuite_tasks
 from iris_vision.envs.robosuite_env import RobosuiteEnv
 
 
@@ -29,7 +30,7 @@ class LiftDemonstrator(ScriptedDemonstrator):
     def script(self, obs: dict[str, np.ndarray]) -> None:
         cube = obs["cube_pos"].copy()
         # Cube faces repeat every 90 deg and the gripper every 180: align to a face, then offset.
-        grasp_yaw = wrap_angle(wrap_angle(yaw_of(obs["cube_quat"]), np.pi / 2) + self.yaw_offset, np.pi)
+        grasp_yaw = wrap_angle(wrap_angle(float(robosuite_tasks.yaw(obs["cube_quat"])), np.pi / 2) + self.yaw_offset, np.pi)
         side = 0.15 if self.side == "left" else -0.15
         above = cube + np.array([0, 0, 0.08])
         self.move_to(cube + np.array([-0.05, side, 0.15]), OPEN, tol=0.03)  # approach from one side

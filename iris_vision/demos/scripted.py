@@ -8,26 +8,12 @@ import numpy as np
 
 from iris_vision.data.robomimic_hdf5 import Demo
 from iris_vision.demos.recorder import Recorder, Succeeded, TimedOut
+from iris_vision.envs import robosuite_tasks
 from iris_vision.envs.robosuite_env import RobosuiteEnv
 
 OPEN, CLOSE = -1.0, 1.0
 POS_GAIN = 10.0  # action per metre of position error (full speed beyond 10 cm)
 YAW_GAIN = 2.0
-
-
-def _quat_xyzw_to_mat(q: np.ndarray) -> np.ndarray:
-    x, y, z, w = q
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-    ])
-
-
-def yaw_of(q: np.ndarray) -> float:
-    """Heading about world z of a body with robosuite quaternion q (x, y, z, w)."""
-    m = _quat_xyzw_to_mat(q)
-    return float(np.arctan2(m[1, 0], m[0, 0]))
 
 
 def wrap_angle(angle: float, period: float = 2 * np.pi) -> float:
@@ -63,7 +49,7 @@ class ScriptedDemonstrator:
                 offset[1] = drift * np.sin(t / 6.0)
                 self.counts["drift_steps"] += 1
             err = target + offset - obs["robot0_eef_pos"]
-            yaw_err = 0.0 if yaw is None else wrap_angle(yaw - yaw_of(obs["robot0_eef_quat"]), np.pi)
+            yaw_err = 0.0 if yaw is None else wrap_angle(yaw - float(robosuite_tasks.yaw(obs["robot0_eef_quat"])), np.pi)
             if np.linalg.norm(err) < tol and abs(yaw_err) < 0.05 and not drift:
                 return
             self._act(err, yaw_err, gripper)

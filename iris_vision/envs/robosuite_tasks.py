@@ -1,9 +1,12 @@
-"""robosuite tasks by name, and the robomimic `env_args` that describe them (without importing robosuite or mujoco)."""
+"""robosuite tasks by name, the robomimic `env_args` that describe them, and the heading of robosuite's
+quaternions (without importing robosuite or mujoco)."""
 
 from __future__ import annotations
 
 import json
 from typing import Any
+
+import numpy as np
 
 TASKS = {"lift": "Lift", "can": "PickPlaceCan"}
 ROBOSUITE_ENV_TYPE = 1  # robomimic's EnvType.ROBOSUITE_TYPE
@@ -13,6 +16,13 @@ LOW_DIM_KEYS = ("robot0_eef_pos", "robot0_eef_quat", "robot0_gripper_qpos", "obj
 # state: where the object is must still come from the pixels).
 PROPRIO_KEYS = ("robot0_eef_pos", "robot0_eef_quat", "robot0_gripper_qpos")
 TRACE_KEY = "robot0_eef_pos"  # the end effector
+
+
+def yaw(quat_xyzw) -> np.ndarray:
+    """Heading about world z (the angle of the body's x axis) of robosuite quaternions (x, y, z, w):
+    (4,) -> (), (N, 4) -> (N,)."""
+    x, y, z, w = np.asarray(quat_xyzw, np.float64).T
+    return np.arctan2(2 * (x * y + z * w), 1 - 2 * (y * y + z * z))
 
 
 def make_env_args(
