@@ -1,18 +1,21 @@
 #!/usr/bin/env python
-"""Simplified meshes against full meshes: PSNR per task and camera, triangles, and render time.
+"""Simplified meshes and the cached reflection against robosuite's drawing: PSNR per task and camera,
+triangles, and render time.
 
     python benchmarks/bench_mesh_psnr.py [--tasks lift can] [--cameras frontview_framed frontview]
         [--demos 3] [--states 8] [--seed 0] [--timing-frames 100]
 
 States: `--states` evenly spaced states of each of the first `--demos` successful scripted demos
-(collect's attempts from `--seed`). Each state is rendered three ways: full meshes; `uniform`,
-every mesh simplified to `--max-error-mm` (`RenderSpec.mesh_detail: uniform`, the budgets before
-per-mesh factors were added); and `scaled`, the renderer's default. Printed per task and camera: PSNR
-of each simplified frame against the full one (min / mean over the states), the drawn visual
-triangles, and milliseconds of CPU per frame (`render()` alone, process CPU time, which counts
-llvmpipe's threads and stays meaningful on a loaded machine) over `--timing-frames` frames, the
-two variants taking turns frame by frame in this one process. LP_NUM_THREADS is 1 unless set.
-Then the meshes whose triangle count `error_scale` changed.
+(collect's attempts from `--seed`). Each state is rendered four ways: full meshes with the floor's
+reflection drawn (`fast=False`, robosuite's frame, the reference); `uniform`, every mesh simplified
+to `--max-error-mm` (`RenderSpec.mesh_detail: uniform`, the budgets before per-mesh factors were
+added), reflection drawn; `scaled`, per-mesh budgets, reflection drawn; and `scaled+cached`, the
+renderer's default (`RenderSpec.reflection: cached`). Printed per task and camera: PSNR of each
+frame against the reference (min / mean over the states), the drawn visual triangles, and
+milliseconds of CPU per frame (`render()` alone, process CPU time, which counts llvmpipe's threads
+and stays meaningful on a loaded machine) over `--timing-frames` frames, the variants taking turns
+frame by frame in this one process. LP_NUM_THREADS is 1 unless set. Then the meshes whose triangle
+count `error_scale` changed.
 """
 
 from __future__ import annotations
@@ -66,18 +69,20 @@ def measure(env: RobosuiteEnv, states: list, camera: str, max_error_mm: float, t
         raise ValueError("the demos' states belong to different models; this benchmark renders one model per task")
     env.reset_to(*states[0])
     xml = with_camera(env.model_xml(), env.env_args["env_name"], camera)
-    renderers = {
-        "full": SceneRenderer(xml, RenderSpec(camera=camera, fast=False)),
-        "uniform": SceneRenderer(xml, RenderSpec(camera=camera, max_error_mm=max_error_mm, mesh_detail="uniform")),
-        "scaled": SceneRenderer(xml, RenderSpec(camera=camera, max_error_mm=max_error_mm)),
+    specs = {
+        "full": RenderSpec(camera=camera, fast=False),
+        "uniform": RenderSpec(camera=camera, max_error_mm=max_error_mm, mesh_detail="uniform", reflection="drawn"),
+        "scaled": RenderSpec(camera=camera, max_error_mm=max_error_mm, reflection="drawn"),
+        "scaled+cached": RenderSpec(camera=camera, max_error_mm=max_error_mm),
     }
+    renderers = {name: SceneRenderer(xml, spec) for name, spec in specs.items()}
 
     def show(i: int) -> None:
         env.reset_to(*states[i % len(states)])
         for r in renderers.values():
             r.sync(env.env.sim.model._model, env.env.sim.data._data)
 
-    scores = {"uniform": [], "scaled": []}
+    scores = {name: [] for name in renderers if name != "full"}
     for i in range(len(states)):
         show(i)
         full = renderers["full"].render()
@@ -115,17 +120,17 @@ def main() -> None:
     args = p.parse_args()
 
     print(f"load average {os.getloadavg()[0]:.2f}, LP_NUM_THREADS={os.environ['LP_NUM_THREADS']}")
-    print(f"{'task':5s} {'camera':17s} {'variant':8s} {'PSNR min':>8s} {'mean':>6s} {'triangles':>10s} {'ms/frame':>9s}")
+    print(f"{'task':5s} {'camera':17s} {'variant':13s} {'PSNR min':>8s} {'mean':>6s} {'triangles':>10s} {'ms/frame':>9s}")
     changed = {}
     for task in args.tasks:
         env = RobosuiteEnv(CollectSpec(task=task).env_args())
         states = scripted_states(env, task, args.seed, args.demos, args.states)
         for camera in args.cameras:
             res = measure(env, states, camera, args.max_error_mm, args.timing_frames)
-            print(f"{task:5s} {camera:17s} {'full':8s} {'':>8s} {'':>6s} {res['full_tris']:10d}")
-            for name in ("uniform", "scaled"):
+            print(f"{task:5s} {camera:17s} {'full':13s} {'':>8s} {'':>6s} {res['full_tris']:10d}")
+            for name in ("uniform", "scaled", "scaled+cached"):
                 r = res[name]
-                print(f"{task:5s} {camera:17s} {name:8s} {r['min']:8.2f} {r['mean']:6.2f} {r['tris']:10d} {r['ms']:9.2f}")
+                print(f"{task:5s} {camera:17s} {name:13s} {r['min']:8.2f} {r['mean']:6.2f} {r['tris']:10d} {r['ms']:9.2f}")
             changed.update(res["changed"])
         env.close()
     print("meshes `error_scale` changed (triangles, uniform -> scaled):")

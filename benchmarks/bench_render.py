@@ -2,6 +2,7 @@
 """Dataset rendering speed: robosuite's default per-frame loop against scripts/render_images.py.
 
     python benchmarks/bench_render.py [--task lift] [--demos 4] [--steps 600] [--workers 2] [--mesh-detail scaled uniform]
+        [--reflection cached drawn]
 
 The default size is Lift-like (the paper's Lift demos average 622 steps); start-up, ~3 s per
 process, weighs more on smaller runs (--demos 6 --steps 150 shows it).
@@ -12,13 +13,14 @@ is what robomimic's dataset_states_to_obs does per frame: set the state in a cam
 robosuite env, forward, and compute robosuite's observations, which render the camera
 (`--baseline render` calls only sim.render instead: a leaner loop, measured ~6 % faster).
 Prints frames/s of each, the ratio, and PSNR / mean abs diff of our frames against the
-baseline's (full meshes). Several --mesh-detail values are each timed against the one baseline
-run, side by side.
+baseline's (full meshes). Each pair of the --mesh-detail and --reflection values is timed against
+the one baseline run, side by side.
 """
 
 from __future__ import annotations
 
 import argparse
+import itertools
 import os
 import subprocess
 import sys
@@ -84,6 +86,8 @@ def main() -> None:
     p.add_argument("--baseline", default="observations", choices=["observations", "render"])
     p.add_argument("--mesh-detail", nargs="+", default=["scaled"], choices=["scaled", "uniform"],
                    help="render_images.py's mesh detail(s) to time (default: scaled, its default)")
+    p.add_argument("--reflection", nargs="+", default=["cached"], choices=["cached", "drawn"],
+                   help="render_images.py's reflection(s) to time (default: cached, its default)")
     p.add_argument("--baseline-loop", nargs=2, metavar=("DATASET", "FRAMES_NPY"), help=argparse.SUPPRESS)
     args = p.parse_args()
     if args.baseline_loop:
@@ -111,11 +115,13 @@ def main() -> None:
         # Simplified meshes are made once per machine and cached: each detail warms its cache on a tiny file first.
         subprocess.run([*COLLECT, "--task", args.task, "--policy", "random", "--num-demos", "1", "--steps", "2",
                         "--out", f"{tmp}/tiny.hdf5"], **quiet)
-        for detail in args.mesh_detail:
-            common = ["--quiet", "--camera", args.camera, "--size", str(args.size), "--mesh-detail", detail]
-            subprocess.run([*RENDER, "--dataset", f"{tmp}/tiny.hdf5", "--out", f"{tmp}/warm_{detail}.hdf5",
+        for detail, reflection in itertools.product(args.mesh_detail, args.reflection):
+            common = ["--quiet", "--camera", args.camera, "--size", str(args.size), "--mesh-detail", detail,
+                      "--reflection", reflection]
+            variant = f"{detail}, reflection {reflection}"
+            subprocess.run([*RENDER, "--dataset", f"{tmp}/tiny.hdf5", "--out", f"{tmp}/warm_{detail}_{reflection}.hdf5",
                             "--workers", "1", *common], **quiet)
-            out = f"{tmp}/frames_{detail}.hdf5"
+            out = f"{tmp}/frames_{detail}_{reflection}.hdf5"
             t_ours = timed([*RENDER, "--dataset", src, "--out", out, "--workers", str(args.workers), *common])
             with h5py.File(out, "r") as f:
                 ours = np.concatenate([f["data"][k]["obs"][f"{args.camera}_image"][()] for k in demo_names(f)])
@@ -124,7 +130,7 @@ def main() -> None:
             diff = ours.astype(np.float64) - base
             mse = float((diff**2).mean())
             psnr = 10 * np.log10(255**2 / mse) if mse > 0 else float("inf")
-            print(f"  render_images.py ({args.workers} w, {detail}) : {n / t_ours:6.1f} frames/s  ({t_ours:.1f} s); "
+            print(f"  render_images.py ({args.workers} w, {variant}) : {n / t_ours:6.1f} frames/s  ({t_ours:.1f} s); "
                   f"ratio {t_base / t_ours:.2f}x; against the baseline's frames (full meshes): PSNR {psnr:.1f} dB, "
                   f"mean |diff| {np.abs(diff).mean():.3f} grey levels, max {np.abs(diff).max():.0f}")
 

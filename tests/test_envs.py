@@ -123,6 +123,37 @@ def test_simplified_meshes_are_indistinguishable(task, camera):
     env.close()
 
 
+def test_the_cached_reflection_is_the_drawn_one_where_the_static_scene_shows():
+    """RenderSpec.reflection: cached pastes the floor's reflection of the static scene onto a frame drawn
+    without the reflection pass: it matches the frame drawn with it, arm moved or not, and restores what
+    switching the reflection off loses (Can's framed camera, where the floor fills most of the frame)."""
+    env = RobosuiteEnv(make_env_args("can"))
+    env.reset(seed=2)
+    xml = with_camera(env.model_xml(), env.env_args["env_name"], FRAMED_CAMERA)
+    cached = SceneRenderer(xml, RenderSpec(camera=FRAMED_CAMERA))
+    drawn = SceneRenderer(xml, RenderSpec(camera=FRAMED_CAMERA, reflection="drawn"))
+    unreflected = SceneRenderer(xml, RenderSpec(camera=FRAMED_CAMERA, reflection="drawn"))
+    unreflected.model.mat_reflectance[:] = 0
+
+    def psnr(a: np.ndarray, b: np.ndarray) -> float:
+        mse = ((a.astype(np.float64) - b) ** 2).mean()
+        return float("inf") if mse == 0 else 10 * np.log10(255**2 / mse)
+
+    rng = np.random.default_rng(0)
+    for steps in (0, 15):
+        for _ in range(steps):
+            env.step(rng.uniform(-1, 1, env.action_dim))
+        frames = []
+        for r in (cached, drawn, unreflected):
+            r.sync(env.env.sim.model._model, env.env.sim.data._data)
+            frames.append(r.render())
+        assert psnr(frames[0], frames[1]) >= 45.0, steps
+        assert psnr(frames[2], frames[1]) < 40.0, steps
+    for r in (cached, drawn, unreflected):
+        r.close()
+    env.close()
+
+
 def test_simplified_mesh_cache_is_keyed_by_each_meshs_budget(tmp_path, monkeypatch):
     """A cached copy is reused only when every setting that shapes it is the same (cache_dir is per machine)."""
     monkeypatch.setenv("IRIS_VISION_CACHE", str(tmp_path / "cache"))
@@ -140,14 +171,19 @@ def test_simplified_mesh_cache_is_keyed_by_each_meshs_budget(tmp_path, monkeypat
 
 
 def test_a_render_spec_recorded_before_mesh_detail_renders_uniform_meshes_as_it_did():
-    """Files and checkpoints written before per-mesh tolerances keep their frames: their spec reads as uniform."""
+    """Files and checkpoints written before per-mesh tolerances and the cached reflection keep their frames:
+    their spec reads as uniform meshes with the reflection drawn."""
     old = {"camera": "frontview_framed", "size": 128, "fast": True, "max_error_mm": 2.0, "min_faces": 400}
     assert RenderSpec.from_stored(old).mesh_detail == "uniform" and RenderSpec().mesh_detail == "scaled"
+    assert RenderSpec.from_stored(old).reflection == "drawn" and RenderSpec().reflection == "cached"
+    assert RenderSpec.from_stored({**old, "mesh_detail": "scaled"}).reflection == "drawn"  # scaled frames came first
     assert RenderSpec.from_stored(old).quality.error_scale == ()  # every mesh at max_error_mm, as before
     assert RenderSpec.from_stored(RenderSpec().to_dict()) == RenderSpec()  # a new file's record, read back
     assert RenderSpec.from_stored({**old, "later_key": 1}).camera == "frontview_framed"  # keys it does not know: left out
     with pytest.raises(ValueError, match="mesh_detail 'fine': choose one of scaled, uniform"):
         RenderSpec(mesh_detail="fine")
+    with pytest.raises(ValueError, match="reflection 'off': choose one of cached, drawn"):
+        RenderSpec(reflection="off")
 
 
 def test_robomimic_1_4_era_env_args_still_build(caplog):

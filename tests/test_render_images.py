@@ -148,6 +148,7 @@ def test_landmark_ckpt_picks_its_camera_and_size(random_lift_file, tmp_path, cap
     with h5py.File(frames, "r") as f:  # the checkpoint keeps how its training frames were made
         assert LandmarkEncoder.load(ckpt).frames_made == json.loads(f["data"].attrs["render_spec"])
     assert LandmarkEncoder.load(ckpt).frames_made["mesh_detail"] == "scaled"
+    assert LandmarkEncoder.load(ckpt).frames_made["reflection"] == "cached"
     out = tmp_path / "again.hdf5"
     assert render_images.main(["--dataset", str(random_lift_file), "--out", str(out), "--landmark-ckpt", ckpt,
                                "--workers", "1", "--quiet"]) == 0
@@ -156,11 +157,14 @@ def test_landmark_ckpt_picks_its_camera_and_size(random_lift_file, tmp_path, cap
         assert np.array_equal(f["data/demo_0/obs/frontview_framed_image"][()], g["data/demo_0/obs/frontview_framed_image"][()])
     assert render_images.main(["--dataset", str(random_lift_file), "--out", str(tmp_path / "x.hdf5"), "--landmark-ckpt", ckpt,
                                "--size", "128", "--quiet"]) == 2
-    assert "drop --camera/--size" in capsys.readouterr().err
+    assert "but --size 128 was asked; fix: drop --size" in capsys.readouterr().err
     assert not (tmp_path / "x.hdf5").exists()
     assert render_images.main(["--dataset", str(random_lift_file), "--out", str(tmp_path / "x.hdf5"), "--landmark-ckpt", ckpt,
                                "--mesh-detail", "uniform", "--quiet"]) == 2  # its frames were made with scaled meshes
     assert "frames of scaled mesh detail" in capsys.readouterr().err
+    assert render_images.main(["--dataset", str(random_lift_file), "--out", str(tmp_path / "x.hdf5"), "--landmark-ckpt", ckpt,
+                               "--reflection", "drawn", "--quiet"]) == 2  # and its reflection cached
+    assert "with the reflection cached, but --reflection drawn was asked" in capsys.readouterr().err
 
 
 # --- workers that die, parents that die -----------------------------------------------------------

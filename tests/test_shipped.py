@@ -69,15 +69,18 @@ def test_shipped_policies_are_small_and_image_policies_embed_their_encoder():
         assert (blob is not None and isinstance(blob["bytes"], bytes)) == ("image" in path.name), path.name
 
 
-def test_shipped_encoders_and_image_policies_render_the_uniform_meshes_they_were_trained_on():
-    """They predate per-mesh tolerances: render_images.py --landmark-ckpt and the evaluator make their frames as before."""
+def test_shipped_encoders_and_image_policies_render_the_frames_they_were_trained_on():
+    """They predate per-mesh tolerances and the cached reflection: render_images.py --landmark-ckpt and the
+    evaluator make their frames as before (uniform meshes, reflection drawn)."""
     from iris_vision.algos import load_policy
     from iris_vision.eval.observer import Observer
 
     for path in SHIPPED.values():
-        assert RenderSpec.from_stored(LandmarkEncoder.load(path).frames_made or {}).mesh_detail == "uniform"
+        made = RenderSpec.from_stored(LandmarkEncoder.load(path).frames_made or {})
+        assert (made.mesh_detail, made.reflection) == ("uniform", "drawn"), path.name
     for path in sorted((ROOT / "results" / "policies").glob("*image*.ckpt")):
-        assert Observer(load_policy(path), EvalConfig()).render.mesh_detail == "uniform", path.name
+        render = Observer(load_policy(path), EvalConfig()).render
+        assert (render.mesh_detail, render.reflection) == ("uniform", "drawn"), path.name
 
 
 @pytest.mark.parametrize(("policy", "obs"), [(CAN_IMAGE_POLICY, "image_proprio"), (CAN_LANDMARKS_ONLY_POLICY, "image"),

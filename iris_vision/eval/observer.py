@@ -90,7 +90,7 @@ class Observer:
         self.landmark_cols = spec.columns(LANDMARK_KEY) if self.image else None
         self.encoder = None
         # Frames as the training frames were made (the dataset's render_spec, kept in the checkpoint),
-        # unless the config says otherwise (RenderSpec.from_stored: a spec recorded before mesh_detail is uniform).
+        # unless the config says otherwise (RenderSpec.from_stored: a spec recorded before a speed-up renders without it).
         made = getattr(spec, "render_spec", None) or {}
         asked = {k: v for k, v in (("fast", cfg.fast_render), ("max_error_mm", cfg.max_error_mm)) if v is not None}
         if self.image:

@@ -24,6 +24,7 @@ from iris_vision.render.fast_meshes import MeshQuality, simplify_model_xml  # no
 
 # robosuite's off-screen context: collision geoms (group 0) hidden, visual (1) and group 2 shown.
 GEOM_GROUPS = (0, 1, 1, 0, 0, 0)
+HIDDEN_GROUP = 3  # shown by neither GEOM_GROUPS nor MjvOption's default site groups (0-2)
 _MAX_GEOM = 10000
 
 # Mean |difference| between horizontally adjacent pixels. Rendered scenes sit around 3-10 grey
@@ -32,16 +33,24 @@ NOISE_THRESHOLD = 40.0
 
 
 MESH_DETAILS = ("scaled", "uniform")
+REFLECTIONS = ("cached", "drawn")
 
 
 @dataclass(frozen=True)
 class RenderSpec:
-    """What a frame is: camera, square size, and whether (and how) visual meshes are simplified.
+    """What a frame is: camera, square size, and whether (and how) the renderer's speed-ups apply.
 
+    `fast=False` draws the scene as robosuite does (full meshes, the floor's reflection drawn every
+    frame); `fast=True` applies `mesh_detail` and `reflection`.
     `mesh_detail`: "scaled" gives the meshes MeshQuality's per-mesh tolerances (both front cameras
     >= 35 dB against full meshes); "uniform" gives every mesh `max_error_mm`, as all frames were made
-    before the scaled tolerances existed. A stored spec without the key is such a one (from_stored),
-    so old files and checkpoints keep rendering the frames they were made and trained with."""
+    before the scaled tolerances existed.
+    `reflection`: "cached" draws the floor's reflection of the static scene (every geom welded to the
+    world) once and pastes it wherever that background shows, so a frame is one pass of the scene
+    instead of two; the moving parts' own reflections in the 1 %-reflective floor are left out.
+    "drawn" mirrors the whole scene every frame, as frames were made before.
+    A stored spec without a key predates it (from_stored), so old files and checkpoints keep
+    rendering the frames they were made and trained with."""
 
     camera: str = "frontview"
     size: int = 128
@@ -49,16 +58,19 @@ class RenderSpec:
     max_error_mm: float = 2.0
     min_faces: int = 400
     mesh_detail: str = "scaled"
+    reflection: str = "cached"
 
     def __post_init__(self) -> None:
         if self.mesh_detail not in MESH_DETAILS:
             raise ValueError(f"mesh_detail {self.mesh_detail!r}: choose one of {', '.join(MESH_DETAILS)}")
+        if self.reflection not in REFLECTIONS:
+            raise ValueError(f"reflection {self.reflection!r}: choose one of {', '.join(REFLECTIONS)}")
 
     @classmethod
     def from_stored(cls, stored: dict) -> RenderSpec:
         """The spec a dataset or checkpoint recorded (render_images.py writes it); keys it does not know are left out."""
         known = {k: v for k, v in stored.items() if k in cls.__dataclass_fields__}
-        return cls(**{"mesh_detail": "uniform", **known})
+        return cls(**{"mesh_detail": "uniform", "reflection": "drawn", **known})
 
     @property
     def quality(self) -> MeshQuality:
@@ -134,6 +146,24 @@ class SceneRenderer:
         self._perturb = mujoco.MjvPerturb()
         self._viewport = mujoco.MjrRect(0, 0, spec.size, spec.size)
         self._pixels = np.empty((spec.size, spec.size, 3), dtype=np.uint8)
+        self._reflection = self._cache_reflection() if spec.fast and spec.reflection == "cached" else None
+
+    def _cache_reflection(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(pixels, background, reflected): the flat indices of the pixels the floor's reflection of
+        the static scene changes, and their colours without and with it. Drawn once, with every geom
+        and site that can move hidden; the reflection pass is then switched off for good."""
+        m = self.model
+        # A body moves if a joint moves it or it hangs from a mocap body (both have body_weldid 0).
+        moving = (m.body_weldid != 0) | (m.body_mocapid[m.body_rootid] >= 0)
+        geom_group, site_group = m.geom_group.copy(), m.site_group.copy()
+        m.geom_group[moving[m.geom_bodyid]], m.site_group[moving[m.site_bodyid]] = HIDDEN_GROUP, HIDDEN_GROUP
+        self._forward_kinematics()
+        reflected = self._checked_draw().reshape(-1, 3)
+        m.mat_reflectance[:] = 0
+        background = self._checked_draw().reshape(-1, 3)
+        m.geom_group[:], m.site_group[:] = geom_group, site_group
+        pixels = np.flatnonzero((reflected != background).any(axis=1))
+        return pixels, background[pixels], reflected[pixels]
 
     def close(self) -> None:
         if self._context is not None:
@@ -157,6 +187,13 @@ class SceneRenderer:
         mujoco.mj_comPos(self.model, self.data)
         mujoco.mj_camlight(self.model, self.data)
 
+    def _paste_reflection(self, frame: np.ndarray) -> None:
+        # Where a pixel is exactly the static background, nothing moving covers it: it takes the reflected colour.
+        pixels, background, reflected = self._reflection
+        flat = frame.reshape(-1, 3)
+        shown = (flat[pixels] == background).all(axis=1)
+        flat[pixels[shown]] = reflected[shown]
+
     def _draw(self) -> np.ndarray:
         # Several renderers may share the process's GL context: bind our own framebuffer each time.
         mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, self._context)
@@ -173,6 +210,12 @@ class SceneRenderer:
 
     def render(self, retries: int = 3) -> np.ndarray:
         """The current frame, upright. A corrupt read-back is re-rendered (counted in `rerenders`)."""
+        frame = self._checked_draw(retries)
+        if self._reflection is not None:
+            self._paste_reflection(frame)
+        return frame
+
+    def _checked_draw(self, retries: int = 3) -> np.ndarray:
         _gl_context(self.spec.size).make_current()
         for _ in range(retries + 1):
             frame = self._draw()

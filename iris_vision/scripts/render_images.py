@@ -2,8 +2,9 @@
 """Render camera frames for every state of a robomimic-layout dataset.
 
     python scripts/render_images.py --dataset IN.hdf5 --out OUT.hdf5 [--camera frontview] [--size 128]
-        [--landmark-ckpt C] (camera, size and mesh detail of the frames landmark checkpoint C was trained on)
+        [--landmark-ckpt C] (camera, size, mesh detail and reflection of the frames landmark checkpoint C was trained on)
         [--workers N] [--backend auto|egl|osmesa] [--full-meshes] [--max-error-mm 2.0] [--mesh-detail scaled|uniform]
+        [--reflection cached|drawn]
 
 Writes obs/<camera>_image (N, size, size, 3) uint8, upright (and next_obs/... where IN has next_obs),
 plus everything else of IN, to OUT. IN is never modified. Rerun the same command to resume. A
@@ -31,16 +32,21 @@ def main(argv: list[str] | None = None) -> int:
                         "frontview_steep, Can only: 60 degrees, for depth)")
     p.add_argument("--size", type=int, default=None, help="frame side in pixels (default 128)")
     p.add_argument("--landmark-ckpt", default=None,
-                   help="render what this landmark checkpoint reads: its camera, size and mesh detail")
+                   help="render what this landmark checkpoint reads: its camera, size, mesh detail and reflection")
     p.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="render processes (default: one per core)")
     p.add_argument("--backend", default="auto", choices=["auto", "egl", "osmesa"])
-    p.add_argument("--full-meshes", action="store_true", help="render the original visual meshes (slower; no simplification)")
+    p.add_argument("--full-meshes", action="store_true",
+                   help="draw the scene as robosuite does: original visual meshes, reflection drawn (slower)")
     p.add_argument("--max-error-mm", type=float, default=2.0,
                    help="how far (95th percentile, mm) a simplified visual mesh may stray from the original")
     p.add_argument("--mesh-detail", default=None, choices=["scaled", "uniform"],
                    help="scaled (default): --max-error-mm per mesh, the Panda's shoulder, wrist and hand 1/4 of it, the "
                         "pedestal 1.5x (>= 35 dB on both front cameras); uniform: the same for every mesh, as frames "
                         "were made before (the shipped encoders' training frames)")
+    p.add_argument("--reflection", default=None, choices=["cached", "drawn"],
+                   help="cached (default): the floor's reflection of the static scene drawn once and pasted where it "
+                        "shows (one pass a frame instead of two); drawn: mirrored every frame, as frames were made "
+                        "before (the shipped encoders' training frames)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     args = p.parse_args(argv)
 
@@ -67,18 +73,21 @@ def main(argv: list[str] | None = None) -> int:
             encoder = LandmarkEncoder.load(args.landmark_ckpt)
         except (OSError, ValueError) as e:
             return fail(e)
-        # A checkpoint that does not say how its frames were made predates mesh_detail: uniform (RenderSpec.from_stored)
-        made = RenderSpec.from_stored(encoder.frames_made or {}).mesh_detail
-        if ((args.camera or encoder.camera) != encoder.camera or (args.size or encoder.image_size) != encoder.image_size
-                or (args.mesh_detail or made) != made):
+        # A checkpoint that does not say how its frames were made predates both: uniform, drawn (RenderSpec.from_stored)
+        made = RenderSpec.from_stored(encoder.frames_made or {})
+        reads = {"camera": encoder.camera, "size": int(encoder.image_size), "mesh_detail": made.mesh_detail,
+                 "reflection": made.reflection}
+        asked = {k: getattr(args, k) for k in reads if getattr(args, k) is not None}
+        if any(asked[k] != reads[k] for k in asked):
+            flags = {"--" + k.replace("_", "-"): v for k, v in asked.items()}
             return fail(f"--landmark-ckpt {args.landmark_ckpt} reads {encoder.camera} {encoder.image_size}px frames of "
-                        f"{made} mesh detail, but --camera {camera} --size {size} --mesh-detail {args.mesh_detail} was asked; "
-                        "fix: drop --camera/--size/--mesh-detail")
-        camera, size, mesh_detail = encoder.camera, int(encoder.image_size), made
+                        f"{made.mesh_detail} mesh detail with the reflection {made.reflection}, but "
+                        f"{' '.join(f'{k} {v}' for k, v in flags.items())} was asked; fix: drop {'/'.join(flags)}")
+        camera, size, mesh_detail, reflection = reads.values()
     else:
-        mesh_detail = args.mesh_detail or "scaled"
+        mesh_detail, reflection = args.mesh_detail or "scaled", args.reflection or "cached"
     spec = RenderSpec(camera=camera, size=size, fast=not args.full_meshes, max_error_mm=args.max_error_mm,
-                      mesh_detail=mesh_detail)
+                      mesh_detail=mesh_detail, reflection=reflection)
     from iris_vision.workers import WorkerError
 
     try:
