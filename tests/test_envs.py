@@ -154,6 +154,46 @@ def test_the_cached_reflection_is_the_drawn_one_where_the_static_scene_shows():
     env.close()
 
 
+# Visual geoms in group 1, as robosuite's (GEOM_GROUPS hides group 0).
+MIRROR_SCENE = """
+<mujoco>
+  <asset><material name="mirror" rgba="0.5 0.5 0.5 1" reflectance="0.5"/></asset>
+  <default><geom group="1"/></default>
+  <worldbody>
+    <light pos="0 0 3" dir="0 0 -1"/>
+    <camera name="front" pos="2 0 1" xyaxes="0 1 0 -0.4 0 1"/>
+    <geom name="floor" type="plane" size="3 3 0.1" material="mirror"/>
+    <geom name="post" type="box" pos="-1 0.8 0.5" size="0.1 0.1 0.5" rgba="0 0 1 1"/>
+    <body name="held" mocap="true" pos="0 -0.5 0.4"><geom type="box" size="0.15 0.15 0.15" rgba="1 0 0 1"/></body>
+    <body name="ball" pos="0 0.4 0.4"><freejoint/><geom type="sphere" size="0.15" rgba="0 1 0 1"/></body>
+  </worldbody>
+</mujoco>"""
+
+
+def test_the_cached_reflection_leaves_out_bodies_that_move_by_a_joint_or_as_mocap():
+    """Only what is welded to the world goes into the cached reflection: with the mocap body and the
+    jointed one moved behind the camera, the cached frame is the drawn one bit for bit (no mirror image
+    left where they were), and while they are in view it differs from it (their own reflections)."""
+    import mujoco
+
+    physics = mujoco.MjModel.from_xml_string(MIRROR_SCENE)
+    data = mujoco.MjData(physics)
+    cached = SceneRenderer(MIRROR_SCENE, RenderSpec(camera="front"))
+    drawn = SceneRenderer(MIRROR_SCENE, RenderSpec(camera="front", reflection="drawn"))
+    frames = {}
+    for where, x in (("in view", 0.0), ("behind the camera", 5.0)):
+        data.mocap_pos[0, 0] = x
+        data.qpos[0] = x
+        for r in (cached, drawn):
+            r.sync(physics, data)
+        frames[where] = cached.render(), drawn.render()
+    assert np.array_equal(*frames["behind the camera"])
+    assert not np.array_equal(*frames["in view"])
+    assert not np.array_equal(frames["behind the camera"][0], frames["in view"][0])  # the bodies were in the frame
+    cached.close()
+    drawn.close()
+
+
 def test_simplified_mesh_cache_is_keyed_by_each_meshs_budget(tmp_path, monkeypatch):
     """A cached copy is reused only when every setting that shapes it is the same (cache_dir is per machine)."""
     monkeypatch.setenv("IRIS_VISION_CACHE", str(tmp_path / "cache"))
