@@ -101,6 +101,12 @@ def test_replayed_frame_equals_live_frame(lift_env_args):
     fresh.close()
 
 
+def psnr(a: np.ndarray, b: np.ndarray) -> float:
+    """Peak signal-to-noise ratio of two uint8 frames, dB (inf when identical)."""
+    mse = ((a.astype(np.float64) - b) ** 2).mean()
+    return float("inf") if mse == 0 else float(10 * np.log10(255**2 / mse))
+
+
 # framed: zoomed in, it showed what frontview hid. Can: MuJoCo .msh object meshes, a textured can kept as it is.
 @pytest.mark.parametrize(("task", "camera"), [("lift", "frontview"), ("lift", FRAMED_CAMERA), ("can", "frontview"),
                                               ("can", FRAMED_CAMERA), ("can", STEEP_CAMERA)])
@@ -113,11 +119,10 @@ def test_simplified_meshes_are_indistinguishable(task, camera):
     for steps in (0, 15):
         for _ in range(steps):
             env.step(rng.uniform(-1, 1, env.action_dim))
-        full = env.render().astype(np.float64)
+        full = env.render()
         fast.sync(env.env.sim.model._model, env.env.sim.data._data)
-        frame = fast.render().astype(np.float64)
-        psnr = 10 * np.log10(255**2 / ((frame - full) ** 2).mean())
-        assert psnr >= 35.0, (steps, psnr)
+        score = psnr(fast.render(), full)
+        assert score >= 35.0, (steps, score)
     assert fast.model.mesh_facenum.sum() < 0.5 * env._renderer.model.mesh_facenum.sum()
     fast.close()
     env.close()
@@ -134,10 +139,6 @@ def test_the_cached_reflection_is_the_drawn_one_where_the_static_scene_shows():
     drawn = SceneRenderer(xml, RenderSpec(camera=FRAMED_CAMERA, reflection="drawn"))
     unreflected = SceneRenderer(xml, RenderSpec(camera=FRAMED_CAMERA, reflection="drawn"))
     unreflected.model.mat_reflectance[:] = 0
-
-    def psnr(a: np.ndarray, b: np.ndarray) -> float:
-        mse = ((a.astype(np.float64) - b) ** 2).mean()
-        return float("inf") if mse == 0 else 10 * np.log10(255**2 / mse)
 
     rng = np.random.default_rng(0)
     for steps in (0, 15):
