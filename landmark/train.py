@@ -150,7 +150,8 @@ def pretrain(cfg: dict, dataset: str | os.PathLike, out: str | os.PathLike, prog
         load_init_weights(module, t["init_weights"])
     loggers = [CSVLogger(out, name="logs"), TensorBoardLogger(out, name="tensorboard")]
     checkpoints = ModelCheckpoint(dirpath=out / "checkpoints", filename="step_{step:06d}", auto_insert_metric_name=False,
-                                  every_n_train_steps=t["checkpoint_every_steps"], save_top_k=-1, save_last=True)
+                                  every_n_train_steps=t["checkpoint_every_steps"], save_top_k=-1, save_last=True,
+                                  enable_version_counter=False)  # last.ckpt (read by resume) even in a moved run directory
     trainer = L.Trainer(
         max_steps=t["max_steps"], accelerator=t["accelerator"], devices=t.get("devices", 1), strategy=t.get("strategy", "auto"),
         num_nodes=int(t.get("num_nodes", 1)), precision=precision,

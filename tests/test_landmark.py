@@ -1,6 +1,7 @@
 """The landmark encoder: geometry (softmax, warps, equivariance), training, checkpoints, encoding."""
 
 import math
+import shutil
 
 import cv2
 import h5py
@@ -163,6 +164,20 @@ def test_resume_continues_the_step_count(trained, rendered_lift_file):
                                     "--quiet", *TINY_FLAGS]) == 0
     assert torch.load(trained / "landmarks.ckpt", weights_only=True)["global_step"] == 12
     assert (trained / "checkpoints" / "step_000012.ckpt").exists()
+
+
+def test_a_copied_run_directory_resumes_into_its_own_last_checkpoint(trained, rendered_lift_file, tmp_path):
+    """Lightning does not know a copied directory's last.ckpt as its own; it must overwrite it, not write
+    last-v1.ckpt beside it, or the next resume would go back to the copied step."""
+    from iris_vision.scripts import pretrain_landmarks
+
+    copy = tmp_path / "copy"
+    shutil.copytree(trained, copy)
+    step = torch.load(copy / "checkpoints" / "last.ckpt", weights_only=True)["global_step"]
+    assert pretrain_landmarks.main(["--dataset", str(rendered_lift_file), "--out", str(copy), "--max-steps", str(step + 2),
+                                    "--quiet", *TINY_FLAGS]) == 0
+    assert torch.load(copy / "checkpoints" / "last.ckpt", weights_only=True)["global_step"] == step + 2
+    assert not list(copy.glob("checkpoints/last-*"))
 
 
 def test_checkpoint_round_trip_gives_identical_deterministic_codes(trained, rendered_lift_file):

@@ -43,6 +43,9 @@ def test_run_directory_and_resume(lines, tmp_path):
     assert step_of(out / "policy.ckpt") == 20
     assert (out / "logs" / "version_1" / "metrics.csv").exists()  # the first run's log is kept
     assert not list(out.rglob("*.partial"))
+    moved = out.rename(tmp_path / "moved")  # Lightning no longer knows last.ckpt as its own: it must still write it
+    assert train_iris.main(["--dataset", str(lines), "--out", str(moved), "--resume", "--max-steps", "25", "--quiet"]) == 0
+    assert step_of(moved / "checkpoints" / "last.ckpt") == 25 and not list(moved.glob("checkpoints/last-*"))
 
 
 def test_resume_with_other_observation_widths_is_a_clear_error(lines, tmp_path, capsys):

@@ -176,7 +176,10 @@ def _train(cfg: dict, dataset: str | os.PathLike, out: Path, obs_mode: str, land
         RankSeededBatches(),
         SaveOnInterrupt(last),  # first: a signal stops training before a long training-time evaluation starts
         ModelCheckpoint(dirpath=out / "checkpoints", filename="step_{step}", every_n_train_steps=int(t["ckpt_every"]),
-                        save_top_k=-1, save_last=True, auto_insert_metric_name=False),
+                        save_top_k=-1, save_last=True, auto_insert_metric_name=False,
+                        # last.ckpt, never last-v1.ckpt: in a moved or copied run directory Lightning no longer
+                        # knows last.ckpt as its own, and --resume reads that name
+                        enable_version_counter=False),
         *extra_callbacks,
     ]
     callbacks += lightning_progress(progress, refresh_rate=max(1, int(t["log_every"])))  # a line per 30 s in a log file
