@@ -25,11 +25,20 @@ from typing import Any
 
 import numpy as np
 import torch
+from lightning.pytorch.callbacks import ModelCheckpoint
 from lightning.pytorch.plugins.io import TorchCheckpointIO
 
 # Lightning writes a module's and a datamodule's init arguments under these keys.
 HPARAMS_KEYS = ("hyper_parameters", "datamodule_hyper_parameters")
 _PLAIN_SCALARS = (bool, int, float, str, bytes)
+
+
+def step_checkpoints(dirpath: str | os.PathLike, filename: str, every_n_steps: int) -> ModelCheckpoint:
+    """Both trainers' checkpointing: DIR/<filename>.ckpt every `every_n_steps` steps, all kept, and DIR/last.ckpt,
+    which resuming reads. Never last-v1.ckpt: in a moved or copied run directory Lightning no longer knows
+    last.ckpt as its own and would write beside it, so that the next resume went back to the copied step."""
+    return ModelCheckpoint(dirpath=dirpath, filename=filename, every_n_train_steps=every_n_steps, save_top_k=-1,
+                           save_last=True, auto_insert_metric_name=False, enable_version_counter=False)
 
 
 class CheckpointError(ValueError):

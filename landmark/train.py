@@ -8,7 +8,6 @@ from dataclasses import asdict
 from pathlib import Path
 
 import lightning as L
-from lightning.pytorch.callbacks import ModelCheckpoint
 from lightning.pytorch.loggers import CSVLogger, TensorBoardLogger
 
 from iris_common.config import load_yaml, save_yaml
@@ -16,7 +15,7 @@ from iris_common.files import file_sha256
 from iris_common.hdf5 import DatasetError
 from iris_common.precision import resolve_precision
 from landmark.callbacks import LandmarkPictures
-from landmark.checkpoints import AtomicWeightsOnlyCheckpointIO, CheckpointError, load_checkpoint
+from landmark.checkpoints import AtomicWeightsOnlyCheckpointIO, CheckpointError, load_checkpoint, step_checkpoints
 from landmark.datamodule import LandmarkDataModule
 from landmark.distributed import is_ddp_worker
 from landmark.frames import frames_made, only_camera, split_demos
@@ -149,9 +148,7 @@ def pretrain(cfg: dict, dataset: str | os.PathLike, out: str | os.PathLike, prog
     if t.get("init_weights") and not last.exists():  # a resumed run has its own weights
         load_init_weights(module, t["init_weights"])
     loggers = [CSVLogger(out, name="logs"), TensorBoardLogger(out, name="tensorboard")]
-    checkpoints = ModelCheckpoint(dirpath=out / "checkpoints", filename="step_{step:06d}", auto_insert_metric_name=False,
-                                  every_n_train_steps=t["checkpoint_every_steps"], save_top_k=-1, save_last=True,
-                                  enable_version_counter=False)  # last.ckpt (read by resume) even in a moved run directory
+    checkpoints = step_checkpoints(out / "checkpoints", "step_{step:06d}", t["checkpoint_every_steps"])
     trainer = L.Trainer(
         max_steps=t["max_steps"], accelerator=t["accelerator"], devices=t.get("devices", 1), strategy=t.get("strategy", "auto"),
         num_nodes=int(t.get("num_nodes", 1)), precision=precision,

@@ -18,7 +18,6 @@ from pathlib import Path
 
 import lightning as L
 import torch
-from lightning.pytorch.callbacks import ModelCheckpoint
 from lightning.pytorch.loggers import CSVLogger
 from lightning.pytorch.utilities.exceptions import SIGTERMException
 
@@ -34,7 +33,7 @@ from iris_vision.data.observations import IMAGE_MODES, ObsSpec
 from iris_vision.data.robomimic_hdf5 import DatasetError, open_dataset
 from iris_vision.data.sequence import DataConfig, SequenceDataModule
 from iris_vision.training.callbacks import AtomicCheckpointIO, EvalCallback, Evaluate, SaveOnInterrupt
-from landmark.checkpoints import CheckpointError, load_checkpoint
+from landmark.checkpoints import CheckpointError, load_checkpoint, step_checkpoints
 from landmark.distributed import is_ddp_worker
 from landmark.progress import lightning_progress
 
@@ -175,11 +174,7 @@ def _train(cfg: dict, dataset: str | os.PathLike, out: Path, obs_mode: str, land
     callbacks: list[L.Callback] = [
         RankSeededBatches(),
         SaveOnInterrupt(last),  # first: a signal stops training before a long training-time evaluation starts
-        ModelCheckpoint(dirpath=out / "checkpoints", filename="step_{step}", every_n_train_steps=int(t["ckpt_every"]),
-                        save_top_k=-1, save_last=True, auto_insert_metric_name=False,
-                        # last.ckpt, never last-v1.ckpt: in a moved or copied run directory Lightning no longer
-                        # knows last.ckpt as its own, and --resume reads that name
-                        enable_version_counter=False),
+        step_checkpoints(out / "checkpoints", "step_{step}", int(t["ckpt_every"])),
         *extra_callbacks,
     ]
     callbacks += lightning_progress(progress, refresh_rate=max(1, int(t["log_every"])))  # a line per 30 s in a log file
