@@ -81,6 +81,7 @@ def test_graph_reach_episodes_end_at_success_or_horizon(tmp_path):
     key, traces = read_traces(tmp_path / "traces.npz")
     assert key == "agent_pos" and traces[0].shape == (ev.episodes[0].length + 1, 2)
     assert np.linalg.norm(traces[0][-1] - GOAL) <= 0.1 and np.allclose(traces[0][0], [0, 2])
+    assert read_traces(tmp_path / "traces.npz", objects=True) == (None, {})  # Graph Reach has no object
 
 
 def test_a_killed_worker_is_an_error_not_a_success(tmp_path):
@@ -168,6 +169,8 @@ def test_image_rollout_renders_encodes_and_records(image_iris, rendered_lift_fil
     env.close()
     by_hand = np.stack([o["robot0_eef_pos"] for o in raw]).astype(np.float32)
     assert ev.trace_key == "robot0_eef_pos" and np.allclose(ev.traces[0], by_hand, atol=1e-5)
+    cube = np.stack([o["cube_pos"] for o in raw]).astype(np.float32)
+    assert ev.object_key == "cube_pos" and np.allclose(ev.object_traces[0], cube, atol=1e-5)  # the object's path beside it
 
 
 def test_image_proprio_rollout_adds_the_robot_state_to_live_landmarks(image_iris, rendered_lift_file, tmp_path):
@@ -369,13 +372,20 @@ def test_grasp_spots_measure_where_the_gripper_went_down_against_the_resting_obj
     starts = object_starts(load_policy(ckpt).env_args, [1000, 1001])
     assert not np.allclose(starts[1000], starts[1001])  # each instance places the cube anew
     key, _ = read_traces(out / "traces.npz")
-    np.savez_compressed(out / "traces.npz", key=np.array(key),
-                        ep_0=np.stack([starts[1000] + [0, 0, 0.2], starts[1000] + [0.005, 0, 0.01]]),  # 0.5 cm off
-                        ep_1=np.stack([starts[1001] + [0, 0, 0.2], starts[1001] + [0.03, 0, 0.01]]))   # 3 cm off
+    obj_key, paths = read_traces(out / "traces.npz", objects=True)
+    assert obj_key == "cube_pos" and np.allclose(paths[1][0], starts[1001], atol=1e-5)  # each path starts at rest
+    descents = {"key": np.array(key),
+                "ep_0": np.stack([starts[1000] + [0, 0, 0.2], starts[1000] + [0.005, 0, 0.01]]),  # 0.5 cm off
+                "ep_1": np.stack([starts[1001] + [0, 0, 0.2], starts[1001] + [0.03, 0, 0.01]])}   # 3 cm off
+    np.savez_compressed(out / "traces.npz", **descents)  # as evaluations wrote them before object paths were kept
     capsys.readouterr()
     assert grasp_script.main([str(out)]) == 0
-    row = capsys.readouterr().out.splitlines()[-1]
-    assert row == f"| {out} | 2 | 0 | 50% | 50% | 100% | 0% | 3.0/0.0 |"
+    assert capsys.readouterr().out.splitlines()[-1] == f"| {out} | 2 | 0 | 50% | 50% | 100% | 0% | 3.0/0.0 | – |"
+    np.savez_compressed(out / "traces.npz", **descents, object=np.array(obj_key),
+                        object_0=np.stack([starts[1000], starts[1000] + [0, 0, 0.06]]),  # lifted 6 cm
+                        object_1=np.stack([starts[1001], starts[1001] + [0.02, 0, 0.04]]))  # pushed, 4 cm up
+    assert grasp_script.main([str(out)]) == 0
+    assert capsys.readouterr().out.splitlines()[-1] == f"| {out} | 2 | 0 | 50% | 50% | 100% | 0% | 3.0/0.0 | 50% |"
     assert grasp_script.main([str(tmp_path)]) == 2  # no evaluation there
     assert "no metrics.json" in capsys.readouterr().err
 

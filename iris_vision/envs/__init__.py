@@ -3,8 +3,8 @@
 As robomimic's env_utils does, `env_args["type"]` picks the environment: robomimic's robosuite
 type, or this project's Graph Reach. Each environment's module owns its observation keys:
 LOW_DIM_KEYS (a low-dim policy's default inputs) and TRACE_KEY (the position kept per step for path
-plots); the robot's proprioception beside the landmarks (--obs image_proprio) is robosuite_tasks'
-PROPRIO_KEYS.
+plots); object_key names a robosuite task's object position (kept per step beside it); the robot's
+proprioception beside the landmarks (--obs image_proprio) is robosuite_tasks' PROPRIO_KEYS.
 Importing this package loads neither robosuite nor mujoco.
 """
 
@@ -35,6 +35,11 @@ def low_dim_keys(env_args: dict) -> list[str]:
 
 def trace_key(env_args: dict) -> str:
     return task_module(env_args).TRACE_KEY
+
+
+def object_key(env_args: dict) -> str | None:
+    """The observation that holds the task's object's position (None: no object, as in Graph Reach)."""
+    return None if is_graph_reach(env_args) else robosuite_tasks.OBJECT_POS_KEYS.get(env_args.get("env_name"))
 
 
 def make_env(env_args: dict, render: RenderSpec | None = None, keys: Collection[str] | None = None):

@@ -16,6 +16,7 @@ LOW_DIM_KEYS = ("robot0_eef_pos", "robot0_eef_quat", "robot0_gripper_qpos", "obj
 # state: where the object is must still come from the pixels).
 PROPRIO_KEYS = ("robot0_eef_pos", "robot0_eef_quat", "robot0_gripper_qpos")
 TRACE_KEY = "robot0_eef_pos"  # the end effector
+OBJECT_POS_KEYS = {"Lift": "cube_pos", "PickPlaceCan": "Can_pos"}  # each task's object: its centre, m
 
 
 def yaw(quat_xyzw) -> np.ndarray:

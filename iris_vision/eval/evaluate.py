@@ -37,6 +37,8 @@ class Evaluation:
     traces: dict[int, np.ndarray] = field(default_factory=dict)  # episode index -> (T+1, d) positions
     sheet_rows: dict[int, np.ndarray] = field(default_factory=dict)  # episode index -> annotated thumbnails
     trace_key: str | None = None
+    object_traces: dict[int, np.ndarray] = field(default_factory=dict)  # episode index -> (T+1, 3), the task's object
+    object_key: str | None = None
     horizon: int = 0
     seconds: dict[str, float] = field(default_factory=dict)  # phase -> seconds of the episode loops, all groups (PHASES)
 
@@ -107,9 +109,11 @@ def evaluate(source: PolicySource, cfg: EvalConfig | None = None, env_args: dict
     done = tally.done.values()
     results = sorted((r for g in done for r in g.episodes), key=lambda r: r.index)
     traces = {k: v for g in done for k, v in g.traces.items()}
+    objects = {k: v for g in done for k, v in g.object_traces.items()}
     sheet = {k: v for g in done for k, v in g.sheet_rows.items()}
     seconds = {p: sum(g.seconds.get(p, 0.0) for g in done) for p in PHASES}
-    return Evaluation(summarize(results, wall), results, traces, sheet, envs.trace_key(env_args), horizon, seconds)
+    return Evaluation(summarize(results, wall), results, traces, sheet, envs.trace_key(env_args), objects,
+                      envs.object_key(env_args), horizon, seconds)
 
 
 def _json_safe(x):
@@ -123,13 +127,16 @@ def _json_safe(x):
 
 
 def write_outputs(ev: Evaluation, out: str | os.PathLike, info: dict | None = None) -> Path:
-    """DIR/metrics.json (metrics, `per_episode` records, `info`), DIR/traces.npz, DIR/contact_sheet.png."""
+    """DIR/metrics.json (metrics, `per_episode` records, `info`), DIR/traces.npz (`key` and its path per episode, ep_<i>;
+    `object`, the task's object's key, and its path, object_<i>), DIR/contact_sheet.png."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     if ev.traces:
         with atomic_output(out / "traces.npz") as tmp:
             with open(tmp, "wb") as f:
-                np.savez_compressed(f, key=np.array(ev.trace_key), **{f"ep_{i}": v for i, v in sorted(ev.traces.items())})
+                objects = {"object": np.array(ev.object_key), **{f"object_{i}": v for i, v in ev.object_traces.items()}}
+                np.savez_compressed(f, key=np.array(ev.trace_key), **{f"ep_{i}": v for i, v in sorted(ev.traces.items())},
+                                    **(objects if ev.object_key else {}))
     if ev.sheet_rows:
         contact_sheet(out / "contact_sheet.png", [ev.sheet_rows[i] for i in sorted(ev.sheet_rows)])
     record = {**ev.metrics, **(info or {}), "per_episode": [e.to_dict() for e in ev.episodes]}
@@ -139,10 +146,12 @@ def write_outputs(ev: Evaluation, out: str | os.PathLike, info: dict | None = No
     return path
 
 
-def read_traces(path: str | os.PathLike) -> tuple[str, dict[int, np.ndarray]]:
-    """(trace key, {episode index: (T+1, d)}) from a traces.npz written by write_outputs."""
+def read_traces(path: str | os.PathLike, objects: bool = False) -> tuple[str | None, dict[int, np.ndarray]]:
+    """(key, {episode index: (T+1, d)}) from a traces.npz written by write_outputs: the trace key's paths, or with
+    `objects` the task's object's ((None, {}) where none were kept: a task without an object, or an older file)."""
+    name, prefix = ("object", "object_") if objects else ("key", "ep_")
     with np.load(path) as z:
-        return str(z["key"]), {int(k[3:]): z[k] for k in z.files if k.startswith("ep_")}
+        return (str(z[name]) if name in z.files else None), {int(k[len(prefix):]): z[k] for k in z.files if k.startswith(prefix)}
 
 
 def checkpoint_evaluator(cfg: EvalConfig, env_args: dict | None = None) -> Callable[[str], dict[str, float]]:

@@ -1,9 +1,11 @@
-"""Where a policy's gripper went down to grasp, against where the task's object rested: read from an
-evaluation's outputs (metrics.json and traces.npz, the end effector per step).
+"""Where a policy's gripper went down to grasp, against where the task's object rested, and whether the
+object then left the table: read from an evaluation's outputs (metrics.json and traces.npz, the end
+effector and the object per step).
 
-A pick-and-place episode fails first at the grasp when the policy misreads where the object is. The
-object's resting position is the instance's (the environment reset with the episode's seed, as the
-evaluator reset it), so no rendering is needed and any finished evaluation can be read again.
+A pick-and-place episode fails first at the grasp when the policy misreads where the object is, then
+at the carry. The object's resting position is the instance's (the environment reset with the
+episode's seed, as the evaluator reset it), so no rendering is needed and any finished evaluation can
+be read again; whether the object was lifted needs its path, which evaluations keep since 2026-12-24.
 """
 
 from __future__ import annotations
@@ -23,6 +25,7 @@ from iris_vision.eval.landmark_probe import OBJECT_KEYS
 
 GRASP_HEIGHT = 0.04  # m above the resting object's centre: low enough for the fingers to close on it
 WITHIN = (0.01, 0.02, 0.04)  # m: the shares of episodes reported
+LIFTED = 0.05  # m above its resting centre: the object is off the table, in the gripper
 
 
 @dataclass
@@ -31,6 +34,7 @@ class GraspSpot:
     success: bool
     distance: float  # m, horizontal: the gripper's closest to the object's resting spot at grasp height; inf: never that low
     offset: np.ndarray  # (2,) x (depth), y of that closest approach, m (nan when never that low)
+    lifted: bool | None = None  # the object rose LIFTED above its resting centre; None: its path was not kept
 
 
 def grasp_spot(trace: np.ndarray, start: np.ndarray) -> tuple[float, np.ndarray]:
@@ -69,6 +73,7 @@ def grasp_spots(eval_dir: str | os.PathLike, env_args: dict | None = None) -> li
             raise EvaluationError(f"{d}: no {name}; point at an evaluation's output (evaluate.py --out, a run's final/)")
     metrics = json.loads((d / "metrics.json").read_text())
     key, traces = read_traces(d / "traces.npz")
+    _, objects = read_traces(d / "traces.npz", objects=True)
     if key != TRACE_KEY:
         raise EvaluationError(f"{d}/traces.npz traces {key!r}, not the end effector ({TRACE_KEY}): not a robot arm's task")
     if env_args is None:
@@ -79,23 +84,28 @@ def grasp_spots(eval_dir: str | os.PathLike, env_args: dict | None = None) -> li
     starts = object_starts(env_args, [e["seed"] for e in episodes])
     spots = []
     for e in episodes:
-        distance, offset = grasp_spot(traces[e["index"]], starts[e["seed"]])
-        spots.append(GraspSpot(e["seed"], bool(e["success"]), distance, offset))
+        start, path = starts[e["seed"]], objects.get(e["index"])
+        distance, offset = grasp_spot(traces[e["index"]], start)
+        lifted = None if path is None else bool((path[:, 2] >= start[2] + LIFTED).any())
+        spots.append(GraspSpot(e["seed"], bool(e["success"]), distance, offset, lifted))
     return spots
 
 
 def format_grasp_spots(runs: dict[str, list[GraspSpot]]) -> str:
     """A markdown table, one row per evaluation: the shares of episodes whose gripper came, at grasp height,
-    within each distance of the object's resting spot; those never that low; and, of the episodes that went
-    low but missed by more than 2 cm, the median miss along x (depth) and y."""
+    within each distance of the object's resting spot; those never that low; of the episodes that went
+    low but missed by more than 2 cm, the median miss along x (depth) and y; and the share whose object
+    was lifted ("–" where the evaluation kept no object paths)."""
     head = " | ".join(f"≤ {100 * w:.0f} cm" for w in WITHIN)
-    lines = [f"| evaluation | episodes | success % | {head} | never low | missed: median x / y (cm) |",
-             "|---|---|---|" + "---|" * len(WITHIN) + "---|---|"]
+    lines = [f"| evaluation | episodes | success % | {head} | never low | missed: median x / y (cm) "
+             f"| lifted {100 * LIFTED:.0f} cm |",
+             "|---|---|---|" + "---|" * len(WITHIN) + "---|---|---|"]
     for name, spots in runs.items():
         dist = np.array([s.distance for s in spots])
         missed = [s.offset for s in spots if s.distance > WITHIN[1] and np.isfinite(s.distance)]
         miss = "/".join(f"{v:.1f}" for v in 100 * np.median(np.abs(missed), 0)) if missed else "–"
         shares = " | ".join(f"{np.mean(dist <= w):.0%}" for w in WITHIN)
+        lifted = f"{np.mean([s.lifted for s in spots]):.0%}" if all(s.lifted is not None for s in spots) else "–"
         lines.append(f"| {name} | {len(spots)} | {100 * np.mean([s.success for s in spots]):.0f} | {shares} | "
-                     f"{np.mean(np.isinf(dist)):.0%} | {miss} |")
+                     f"{np.mean(np.isinf(dist)):.0%} | {miss} | {lifted} |")
     return "\n".join(lines)

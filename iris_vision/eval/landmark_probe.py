@@ -29,12 +29,13 @@ import torch
 
 from iris_vision.data.observations import LANDMARK_KEY, codes_stored_by, eef_projection, landmarks_to_eef
 from iris_vision.data.robomimic_hdf5 import read, read_env_args
+from iris_vision.envs.robosuite_tasks import OBJECT_POS_KEYS
 from landmark import LandmarkEncoder
 from landmark.frames import Frames, load_frames, split_demos
 from landmark.pictures import draw_heatmaps, draw_landmarks, grid
 from landmark.probe import PixelPCA, fit_probe, jitter_ratio, mean_error, r2, ridge_predict
 
-OBJECT_KEYS = ("cube_pos", "Can_pos")
+OBJECT_KEYS = tuple(OBJECT_POS_KEYS.values())
 REST_TOLERANCE = 0.005  # m: an object this close to where its demo started has not been moved yet
 CARRIED = 0.03  # m: an object this far from where its demo started is being carried
 ON_OBJECT = 1 / 16  # of the frame's width (8 px at 128): a landmark this close to the object's centre is on it

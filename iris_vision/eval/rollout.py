@@ -56,6 +56,7 @@ class RolloutSettings:
     record: frozenset[int] = frozenset()  # episode indices whose frames become a video and a contact-sheet row
     video_dir: str | None = None  # None: the recorded episodes give contact-sheet rows only
     trace_key: str | None = None  # the observation kept per step for path plots
+    object_key: str | None = None  # the task's object's position, kept per step beside it (None: no object)
     precision: str = "32"  # "bf16": the encoder and the policy run under bf16 autocast
 
 
@@ -88,12 +89,14 @@ class PhaseClock:
 
 @dataclass
 class GroupResult:
-    """One group's episodes, their traces {index: (T+1, d)} and contact-sheet rows {index: images};
+    """One group's episodes, their traces {index: (T+1, d)}, the object's {index: (T+1, 3)} and contact-sheet
+    rows {index: images};
     `seconds` {phase: s} of its episode loop (PHASES); `traceback` when an exception ended the
     group (its episodes are then errors)."""
 
     episodes: list[EpisodeResult]
     traces: dict[int, np.ndarray] = field(default_factory=dict)
+    object_traces: dict[int, np.ndarray] = field(default_factory=dict)
     sheet_rows: dict[int, np.ndarray] = field(default_factory=dict)
     seconds: dict[str, float] = field(default_factory=dict)
     traceback: str | None = None
@@ -111,14 +114,15 @@ def run_group(policy, observer: Observer, envs: list, items: list[tuple[int, int
 
     An episode ends at its first success or after `settings.horizon` steps; a finished environment
     keeps its last observation in the batch (the policy's batch shape stays fixed) but is not stepped."""
-    horizon, trace_key = settings.horizon, settings.trace_key
+    horizon = settings.horizon
     n = len(items)
     start = time.perf_counter()
     clock = PhaseClock()
     raw = [env.reset(seed=seed) for env, (_, seed) in zip(envs, items)]
     torch.manual_seed(items[0][1])  # goal and action samples repeat with the seed
     policy.reset()
-    traces = {i: [np.asarray(raw[i][trace_key], np.float32)] for i in range(n)} if trace_key else {}
+    kept = [k for k in (settings.trace_key, settings.object_key) if k]
+    paths = {k: {i: [np.asarray(raw[i][k], np.float32)] for i in range(n)} for k in kept}
     recs = {i: _Recording(stride=max(1, horizon // MAX_VIDEO_FRAMES))
             for i, (index, _) in enumerate(items) if index in settings.record}
     batch: dict[str, np.ndarray] = {}
@@ -162,8 +166,8 @@ def run_group(policy, observer: Observer, envs: list, items: list[tuple[int, int
             raw[i], _, ok, _ = envs[i].step(actions[i])
             clock.lap("physics")
             length[i] += 1
-            if trace_key:
-                traces[i].append(np.asarray(raw[i][trace_key], np.float32))
+            for k in kept:
+                paths[k][i].append(np.asarray(raw[i][k], np.float32))
             if ok or length[i] == horizon:
                 success[i], active[i], ended[i] = ok, False, time.perf_counter()
             clock.lap("bookkeeping")
@@ -179,7 +183,9 @@ def run_group(policy, observer: Observer, envs: list, items: list[tuple[int, int
         obs, frames = observer.observe([envs[i]], [raw[i]])  # the final state, success included
         rec.add(envs[i], frames[0] if frames is not None else None, obs.get(LANDMARK_KEY, [None])[0], held(i))
         sheet[items[i][0]] = _write_video(rec, results[i], settings.video_dir)
-    return GroupResult(results, {items[i][0]: np.stack(v) for i, v in traces.items()}, sheet, clock.seconds)
+    stacked = {k: {items[i][0]: np.stack(v) for i, v in p.items()} for k, p in paths.items()}
+    return GroupResult(results, stacked.get(settings.trace_key, {}), stacked.get(settings.object_key, {}), sheet,
+                       clock.seconds)
 
 
 def _write_video(rec: _Recording, result: EpisodeResult, video_dir: str | None) -> np.ndarray:
@@ -201,14 +207,14 @@ class Runner:
         self.observer = Observer(self.policy, cfg)
         self.env_args = env_args
         self.settings = RolloutSettings(horizon, frozenset(range(cfg.video)), str(Path(cfg.out) / "videos") if cfg.out else None,
-                                        envs.trace_key(env_args), cfg.precision)
+                                        envs.trace_key(env_args), envs.object_key(env_args), cfg.precision)
         self.envs: list = []
 
     def make_env(self):
         """An environment as this runner's episodes run in (benchmarks/bench_eval.py's baseline is built so, too):
         it computes only the observations the policy and the traces read, and, for an image policy,
         has its renderer already (made at the first frame, ~1.5 s: here, not in a group's time)."""
-        keys = self.observer.env_keys() | ({self.settings.trace_key} if self.settings.trace_key else set())
+        keys = self.observer.env_keys() | {k for k in (self.settings.trace_key, self.settings.object_key) if k}
         env = envs.make_env(self.env_args, self.observer.render, keys)
         if self.observer.image:
             env.render()
