@@ -90,9 +90,8 @@ class PhaseClock:
 @dataclass
 class GroupResult:
     """One group's episodes, their traces {index: (T+1, d)}, the object's {index: (T+1, 3)} and contact-sheet
-    rows {index: images};
-    `seconds` {phase: s} of its episode loop (PHASES); `traceback` when an exception ended the
-    group (its episodes are then errors)."""
+    rows {index: images}; `seconds` {phase: s} of its episode loop (PHASES); `traceback` when an exception
+    ended the group (its episodes are then errors)."""
 
     episodes: list[EpisodeResult]
     traces: dict[int, np.ndarray] = field(default_factory=dict)
