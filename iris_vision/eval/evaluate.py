@@ -134,9 +134,10 @@ def write_outputs(ev: Evaluation, out: str | os.PathLike, info: dict | None = No
     if ev.traces:
         with atomic_output(out / "traces.npz") as tmp:
             with open(tmp, "wb") as f:
-                objects = {"object": np.array(ev.object_key), **{f"object_{i}": v for i, v in ev.object_traces.items()}}
-                np.savez_compressed(f, key=np.array(ev.trace_key), **{f"ep_{i}": v for i, v in sorted(ev.traces.items())},
-                                    **(objects if ev.object_key else {}))
+                arrays = {"key": np.array(ev.trace_key), **{f"ep_{i}": v for i, v in sorted(ev.traces.items())}}
+                if ev.object_key:
+                    arrays.update(object=np.array(ev.object_key), **{f"object_{i}": v for i, v in ev.object_traces.items()})
+                np.savez_compressed(f, **arrays)
     if ev.sheet_rows:
         contact_sheet(out / "contact_sheet.png", [ev.sheet_rows[i] for i in sorted(ev.sheet_rows)])
     record = {**ev.metrics, **(info or {}), "per_episode": [e.to_dict() for e in ev.episodes]}
