@@ -10,10 +10,9 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from iris_vision.envs import make_env
+from iris_vision.envs import make_env, object_key
 from iris_vision.envs.robosuite_tasks import TRACE_KEY
 from iris_vision.eval.config import EvalConfig, EvaluationError
-from iris_vision.eval.landmark_probe import OBJECT_KEYS
 from iris_vision.eval.observer import Observer, with_goal_samples
 from iris_vision.eval.rollout import precision_autocast
 
@@ -44,12 +43,12 @@ def trace_goals(policy, seed: int, steps: int, cfg: EvalConfig | None = None) ->
     policy = with_goal_samples(policy, cfg.goal_samples)
     observer = Observer(policy, cfg)
     eef_cols = policy.spec.columns(TRACE_KEY)
+    obj = object_key(policy.env_args)
+    if obj is None:
+        raise EvaluationError(f"the task {policy.env_args.get('env_name')} has no object to trace goals against")
     env = make_env(policy.env_args, render=observer.render if observer.image else None)
     try:
         raw, rows = env.reset(seed=seed), []
-        obj = next((k for k in OBJECT_KEYS if k in raw), None)
-        if obj is None:
-            raise EvaluationError(f"the task's observation has none of {OBJECT_KEYS}: no object to trace goals against")
         policy.reset()
         torch.manual_seed(seed)  # as the evaluator seeds a group by its first instance: a 1-env run repeats
         for t in range(steps):

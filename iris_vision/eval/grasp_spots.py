@@ -17,11 +17,10 @@ from pathlib import Path
 
 import numpy as np
 
-from iris_vision.envs import make_env
+from iris_vision.envs import make_env, object_key
 from iris_vision.envs.robosuite_tasks import TRACE_KEY
 from iris_vision.eval.config import EvaluationError
 from iris_vision.eval.evaluate import read_traces
-from iris_vision.eval.landmark_probe import OBJECT_KEYS
 
 GRASP_HEIGHT = 0.04  # m above the resting object's centre: low enough for the fingers to close on it
 WITHIN = (0.01, 0.02, 0.04)  # m: the shares of episodes reported
@@ -50,16 +49,12 @@ def grasp_spot(trace: np.ndarray, start: np.ndarray) -> tuple[float, np.ndarray]
 
 def object_starts(env_args: dict, seeds: list[int]) -> dict[int, np.ndarray]:
     """{seed: the object's centre (3,) after the task's reset with that seed}."""
-    env = make_env(env_args)
+    key = object_key(env_args)
+    if key is None:
+        raise EvaluationError(f"the task {env_args.get('env_name')} has no object to grasp")
+    env = make_env(env_args, keys=[key])
     try:
-        starts = {}
-        for seed in seeds:
-            obs = env.reset(seed=seed)
-            key = next((k for k in OBJECT_KEYS if k in obs), None)
-            if key is None:
-                raise EvaluationError(f"the task {env_args.get('env_name')} has none of {OBJECT_KEYS}: no object to grasp")
-            starts[seed] = np.asarray(obs[key], float)
-        return starts
+        return {seed: np.asarray(env.reset(seed=seed)[key], float) for seed in seeds}
     finally:
         env.close()
 
