@@ -375,17 +375,18 @@ def test_grasp_spots_measure_where_the_gripper_went_down_against_the_resting_obj
     obj_key, paths = read_traces(out / "traces.npz", objects=True)
     assert obj_key == "cube_pos" and np.allclose(paths[1][0], starts[1001], atol=1e-5)  # each path starts at rest
     descents = {"key": np.array(key),
-                "ep_0": np.stack([starts[1000] + [0, 0, 0.2], starts[1000] + [0.005, 0, 0.01]]),  # 0.5 cm off
+                "ep_0": np.stack([starts[1000] + [0, 0, 0.2], starts[1000] + [0.004, 0, 0.01]]),  # 0.4 cm off
                 "ep_1": np.stack([starts[1001] + [0, 0, 0.2], starts[1001] + [0.03, 0, 0.01]])}   # 3 cm off
     np.savez_compressed(out / "traces.npz", **descents)  # as evaluations wrote them before object paths were kept
     capsys.readouterr()
+    row = f"| {out} | 2 | 0 | 50% | 50% | 100% | 0% | 3.0/0.0 | 1.7 ± 1.3 / 0.0 ± 0.0 |"  # offsets 0.4 and 3 cm in x
     assert grasp_script.main([str(out)]) == 0
-    assert capsys.readouterr().out.splitlines()[-1] == f"| {out} | 2 | 0 | 50% | 50% | 100% | 0% | 3.0/0.0 | – |"
+    assert capsys.readouterr().out.splitlines()[-1] == f"{row} – |"
     np.savez_compressed(out / "traces.npz", **descents, object=np.array(obj_key),
                         object_0=np.stack([starts[1000], starts[1000] + [0, 0, 0.06]]),  # lifted 6 cm
                         object_1=np.stack([starts[1001], starts[1001] + [0.02, 0, 0.04]]))  # pushed, 4 cm up
     assert grasp_script.main([str(out)]) == 0
-    assert capsys.readouterr().out.splitlines()[-1] == f"| {out} | 2 | 0 | 50% | 50% | 100% | 0% | 3.0/0.0 | 50% |"
+    assert capsys.readouterr().out.splitlines()[-1] == f"{row} 50% |"
     assert grasp_script.main([str(tmp_path)]) == 2  # no evaluation there
     assert "no metrics.json" in capsys.readouterr().err
 

@@ -89,18 +89,21 @@ def grasp_spots(eval_dir: str | os.PathLike, env_args: dict | None = None) -> li
 def format_grasp_spots(runs: dict[str, list[GraspSpot]]) -> str:
     """A markdown table, one row per evaluation: the shares of episodes whose gripper came, at grasp height,
     within each distance of the object's resting spot; those never that low; of the episodes that went
-    low but missed by more than 2 cm, the median miss along x (depth) and y; and the share whose object
-    was lifted ("–" where the evaluation kept no object paths)."""
+    low but missed by more than 2 cm, the median miss along x (depth) and y; the mean ± std of every low
+    episode's offset along x and y, which tells a systematic miss (a bias) from scatter; and the share
+    whose object was lifted ("–" where the evaluation kept no object paths)."""
     head = " | ".join(f"≤ {100 * w:.0f} cm" for w in WITHIN)
     lines = [f"| evaluation | episodes | success % | {head} | never low | missed: median x / y (cm) "
-             f"| lifted {100 * LIFTED:.0f} cm |",
-             "|---|---|---|" + "---|" * len(WITHIN) + "---|---|---|"]
+             f"| offset: mean ± std x / y (cm) | lifted {100 * LIFTED:.0f} cm |",
+             "|---|---|---|" + "---|" * len(WITHIN) + "---|---|---|---|"]
     for name, spots in runs.items():
         dist = np.array([s.distance for s in spots])
         missed = [s.offset for s in spots if s.distance > WITHIN[1] and np.isfinite(s.distance)]
         miss = "/".join(f"{v:.1f}" for v in 100 * np.median(np.abs(missed), 0)) if missed else "–"
+        low = 100 * np.array([s.offset for s in spots if np.isfinite(s.distance)]).reshape(-1, 2)
+        offset = " / ".join(f"{m:.1f} ± {d:.1f}" for m, d in zip(low.mean(0), low.std(0))) if len(low) else "–"
         shares = " | ".join(f"{np.mean(dist <= w):.0%}" for w in WITHIN)
         lifted = f"{np.mean([s.lifted for s in spots]):.0%}" if all(s.lifted is not None for s in spots) else "–"
         lines.append(f"| {name} | {len(spots)} | {100 * np.mean([s.success for s in spots]):.0f} | {shares} | "
-                     f"{np.mean(np.isinf(dist)):.0%} | {miss} | {lifted} |")
+                     f"{np.mean(np.isinf(dist)):.0%} | {miss} | {offset} | {lifted} |")
     return "\n".join(lines)
