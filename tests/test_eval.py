@@ -351,7 +351,7 @@ def test_goal_trace_shows_the_proposals_and_the_value_pick_of_each_replanning(im
 
 
 def test_grasp_spots_measure_where_the_gripper_went_down_against_the_resting_object(image_iris, tmp_path, capsys):
-    from iris_vision.eval.grasp_spots import GRASP_HEIGHT, grasp_spot, object_starts
+    from iris_vision.eval.grasp_spots import GRASP_HEIGHT, grasp_spot, object_fate, object_starts
     from iris_vision.scripts import grasp_spots as grasp_script
 
     start = np.array([0.0, 0.0, 0.83])
@@ -360,6 +360,11 @@ def test_grasp_spots_measure_where_the_gripper_went_down_against_the_resting_obj
     distance, offset = grasp_spot(np.concatenate([above, down]), start)
     assert distance == pytest.approx(np.hypot(0.03, 0.02)) and offset == pytest.approx([0.03, 0.02])  # only the low steps count
     assert grasp_spot(above, start)[0] == float("inf")  # never low enough to grasp
+    rest = np.stack([start, start + [0.005, 0, 0]])  # nudged half a centimetre
+    assert object_fate(rest, start) == "in place"
+    assert object_fate(np.concatenate([rest, [start + [0.03, 0, 0]]]), start) == "pushed"
+    assert object_fate(np.concatenate([rest, [start + [0.03, 0, -0.016]]]), start) == "tipped"  # on its side, wherever it rolled
+    assert object_fate(np.concatenate([rest, [start + [0, 0, 0.06], start + [0.1, 0, -0.016]]]), start) == "lifted"  # dropped
 
     # An evaluation directory as evaluate.py writes it, its traces then replaced by hand-made descents near
     # the instances' real resting spots (the task's reset with each seed)
@@ -381,12 +386,12 @@ def test_grasp_spots_measure_where_the_gripper_went_down_against_the_resting_obj
     capsys.readouterr()
     row = f"| {out} | 2 | 0 | 50% | 50% | 100% | 0% | 3.0/0.0 | 1.7 ± 1.3 / 0.0 ± 0.0 |"  # offsets 0.4 and 3 cm in x
     assert grasp_script.main([str(out)]) == 0
-    assert capsys.readouterr().out.splitlines()[-1] == f"{row} – |"
+    assert capsys.readouterr().out.splitlines()[-1] == f"{row} – | – |"
     np.savez_compressed(out / "traces.npz", **descents, object=np.array(obj_key),
                         object_0=np.stack([starts[1000], starts[1000] + [0, 0, 0.06]]),  # lifted 6 cm
-                        object_1=np.stack([starts[1001], starts[1001] + [0.02, 0, 0.04]]))  # pushed, 4 cm up
+                        object_1=np.stack([starts[1001], starts[1001] + [0.02, 0, 0.04]]))  # 4 cm up, 2 cm across
     assert grasp_script.main([str(out)]) == 0
-    assert capsys.readouterr().out.splitlines()[-1] == f"{row} 50% |"
+    assert capsys.readouterr().out.splitlines()[-1] == f"{row} 50% | 0 / 1 / 0 |"  # both failed: one lifted, one pushed
     assert grasp_script.main([str(tmp_path)]) == 2  # no evaluation there
     assert "no metrics.json" in capsys.readouterr().err
 

@@ -5,7 +5,8 @@ effector and the object per step).
 A pick-and-place episode fails first at the grasp when the policy misreads where the object is, then
 at the carry. The object's resting position is the instance's (the environment reset with the
 episode's seed, as the evaluator reset it), so no rendering is needed and any finished evaluation can
-be read again; whether the object was lifted needs its path, which evaluations keep since 2026-12-24.
+be read again; what became of the object (lifted, tipped over, pushed, left in place) needs its path,
+which evaluations keep since 2026-12-24.
 """
 
 from __future__ import annotations
@@ -25,6 +26,9 @@ from iris_vision.eval.evaluate import read_traces
 GRASP_HEIGHT = 0.04  # m above the resting object's centre: low enough for the fingers to close on it
 WITHIN = (0.01, 0.02, 0.04)  # m: the shares of episodes reported
 LIFTED = 0.05  # m above its resting centre: the object is off the table, in the gripper
+TIPPED = 0.01  # m below its resting centre at the end: lying on its side (a can's centre drops 1.6 cm)
+PUSHED = 0.015  # m moved across the table at most: more is a push, not the contact of a grasp
+FATES = ("lifted", "tipped", "pushed", "in place")
 
 
 @dataclass
@@ -33,7 +37,11 @@ class GraspSpot:
     success: bool
     distance: float  # m, horizontal: the gripper's closest to the object's resting spot at grasp height; inf: never that low
     offset: np.ndarray  # (2,) x (depth), y of that closest approach, m (nan when never that low)
-    lifted: bool | None = None  # the object rose LIFTED above its resting centre; None: its path was not kept
+    fate: str | None = None  # one of FATES, the first that holds of the object's path; None: its path was not kept
+
+    @property
+    def lifted(self) -> bool | None:
+        return None if self.fate is None else self.fate == "lifted"
 
 
 def grasp_spot(trace: np.ndarray, start: np.ndarray) -> tuple[float, np.ndarray]:
@@ -45,6 +53,17 @@ def grasp_spot(trace: np.ndarray, start: np.ndarray) -> tuple[float, np.ndarray]
     offsets = trace[low, :2] - start[:2]
     j = int(np.linalg.norm(offsets, axis=1).argmin())
     return float(np.linalg.norm(offsets[j])), offsets[j]
+
+
+def object_fate(path: np.ndarray, start: np.ndarray) -> str:
+    """What became of the object over one episode, from its path (T+1, 3) and resting centre `start` (3,): it
+    rose LIFTED above its rest at some step; else it ended TIPPED below it; else it moved more than PUSHED
+    across the table; else it stayed in place."""
+    if (path[:, 2] >= start[2] + LIFTED).any():
+        return "lifted"
+    if path[-1, 2] < start[2] - TIPPED:
+        return "tipped"
+    return "pushed" if np.linalg.norm(path[:, :2] - start[:2], axis=1).max() > PUSHED else "in place"
 
 
 def object_starts(env_args: dict, seeds: list[int]) -> dict[int, np.ndarray]:
@@ -81,8 +100,8 @@ def grasp_spots(eval_dir: str | os.PathLike, env_args: dict | None = None) -> li
     for e in episodes:
         start, path = starts[e["seed"]], objects.get(e["index"])
         distance, offset = grasp_spot(traces[e["index"]], start)
-        lifted = None if path is None else bool((path[:, 2] >= start[2] + LIFTED).any())
-        spots.append(GraspSpot(e["seed"], bool(e["success"]), distance, offset, lifted))
+        fate = None if path is None else object_fate(path, start)
+        spots.append(GraspSpot(e["seed"], bool(e["success"]), distance, offset, fate))
     return spots
 
 
@@ -90,12 +109,13 @@ def format_grasp_spots(runs: dict[str, list[GraspSpot]]) -> str:
     """A markdown table, one row per evaluation: the shares of episodes whose gripper came, at grasp height,
     within each distance of the object's resting spot; those never that low; of the episodes that went
     low but missed by more than 2 cm, the median miss along x (depth) and y; the mean ± std of every low
-    episode's offset along x and y, which tells a systematic miss (a bias) from scatter; and the share
-    whose object was lifted ("–" where the evaluation kept no object paths)."""
+    episode's offset along x and y, which tells a systematic miss (a bias) from scatter; the share whose
+    object was lifted; and how many failed episodes left it tipped, pushed or in place ("–" where the
+    evaluation kept no object paths)."""
     head = " | ".join(f"≤ {100 * w:.0f} cm" for w in WITHIN)
     lines = [f"| evaluation | episodes | success % | {head} | never low | missed: median x / y (cm) "
-             f"| offset: mean ± std x / y (cm) | lifted {100 * LIFTED:.0f} cm |",
-             "|---|---|---|" + "---|" * len(WITHIN) + "---|---|---|---|"]
+             f"| offset: mean ± std x / y (cm) | lifted {100 * LIFTED:.0f} cm | failed: {' / '.join(FATES[1:])} |",
+             "|---|---|---|" + "---|" * len(WITHIN) + "---|---|---|---|---|"]
     for name, spots in runs.items():
         dist = np.array([s.distance for s in spots])
         missed = [s.offset for s in spots if s.distance > WITHIN[1] and np.isfinite(s.distance)]
@@ -103,7 +123,9 @@ def format_grasp_spots(runs: dict[str, list[GraspSpot]]) -> str:
         low = 100 * np.array([s.offset for s in spots if np.isfinite(s.distance)]).reshape(-1, 2)
         offset = " / ".join(f"{m:.1f} ± {d:.1f}" for m, d in zip(low.mean(0), low.std(0))) if len(low) else "–"
         shares = " | ".join(f"{np.mean(dist <= w):.0%}" for w in WITHIN)
-        lifted = f"{np.mean([s.lifted for s in spots]):.0%}" if all(s.lifted is not None for s in spots) else "–"
+        kept = all(s.fate is not None for s in spots)
+        lifted = f"{np.mean([s.lifted for s in spots]):.0%}" if kept else "–"
+        failed = " / ".join(str(sum(not s.success and s.fate == f for s in spots)) for f in FATES[1:]) if kept else "–"
         lines.append(f"| {name} | {len(spots)} | {100 * np.mean([s.success for s in spots]):.0f} | {shares} | "
-                     f"{np.mean(np.isinf(dist)):.0%} | {miss} | {offset} | {lifted} |")
+                     f"{np.mean(np.isinf(dist)):.0%} | {miss} | {offset} | {lifted} | {failed} |")
     return "\n".join(lines)
