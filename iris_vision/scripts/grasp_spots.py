@@ -8,8 +8,10 @@ checkpoint (whose task resets each episode's instance, by its seed, to find the 
 its traces.npz holds the end effector and the object per step. For each directory, a markdown row: the
 shares of episodes whose gripper came within 1, 2 and 4 cm (horizontally) of the resting spot while at grasp
 height (4 cm above the object's centre or lower), those that never went that low, the median x (depth) and y
-misses of the episodes that went low more than 2 cm off, and the share whose object rose 5 cm off its rest
-("–" for an evaluation made before the object's path was kept). Nothing renders; nothing is written.
+misses of the episodes that went low more than 2 cm off, the mean ± std of every low episode's x and y
+offset (a bias against scatter), the share whose object rose 5 cm off its rest, and how many failed
+episodes left it tipped over, pushed more than 1.5 cm or in place ("–" for an evaluation made before the
+object's path was kept). Nothing renders; nothing is written.
 """
 
 from __future__ import annotations
