@@ -91,6 +91,30 @@ def test_an_unknown_evaluation_key_is_refused_naming_file_and_key(tmp_path, caps
     assert not (tmp_path / "run").exists()
 
 
+def test_algo_eval_sets_one_algorithms_acting_settings_and_nothing_of_the_protocol(tmp_path):
+    from iris_vision.experiment.runner import final_eval_config, train_eval_config
+
+    path = tmp_path / "exp.yaml"
+    exp = {**EXPERIMENT, "algos": ["iris", "bc_rnn"], "final_eval": {"episodes": 50, "num_envs": 5},
+           "algo_eval": {"iris": {"goal_samples": 10}, "bc_rnn": None}}
+    path.write_text(yaml.safe_dump(exp))
+    cfg = load_experiment(path)
+    for settings in (final_eval_config, train_eval_config):
+        assert settings(cfg, "iris").goal_samples == 10 and settings(cfg, "bc_rnn").goal_samples is None
+        assert settings(cfg, "iris").seed == settings(cfg, "bc_rnn").seed == settings(cfg).seed
+    assert final_eval_config(cfg, "iris").episodes == final_eval_config(cfg, "bc_rnn").episodes == 50
+    assert cfg["algo_eval"]["bc_rnn"] == {}  # an empty section
+    assert load_experiment(path, ["algo_eval={iris: {goal_samples: 5}}"])["algo_eval"] == {"iris": {"goal_samples": 5}}
+
+    for section, message in [({"bc": {"goal_samples": 10}}, r"algo_eval: 'bc' is not one of the experiment's algos"),
+                             ({"iris": {"horizon": 400}}, r"algo_eval.iris: 'horizon' is the protocol's, the same for every"),
+                             ({"iris": {"goal_sample": 10}}, r"algo_eval.iris: unknown evaluation setting 'goal_sample'"),
+                             ([{"iris": {}}], r"'algo_eval': .* is not a mapping of algorithm to evaluation settings")]:
+        path.write_text(yaml.safe_dump({**exp, "algo_eval": section}))
+        with pytest.raises(ValueError, match=rf"^{re.escape(str(path))}: {message}"):
+            load_experiment(path)
+
+
 def test_selection_seeds_still_may_not_overlap_the_test(tmp_path):
     path = tmp_path / "exp.yaml"
     path.write_text(yaml.safe_dump({**EXPERIMENT, "eval_every": 5, "select": "best", "final_eval": {"episodes": 50}}))

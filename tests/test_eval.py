@@ -483,7 +483,7 @@ def test_experiment_trains_keeps_the_best_and_reports(tmp_path):
            "train_overrides": ["train.max_steps=10", "train.ckpt_every=5", "train.batch_size=16", "train.log_every=5",
                                "train.precision=32-true", "algo.actor.hidden=[16]"],
            "eval_every": 5, "select": "best", "train_eval": {"episodes": 2, "horizon": 30, "workers": 0},
-           "final_eval": {"episodes": 3, "horizon": 30, "workers": 0}}
+           "final_eval": {"episodes": 3, "horizon": 30, "workers": 0}, "algo_eval": {"bc": {"num_envs": 2}}}
     (tmp_path / "exp.yaml").write_text(yaml.safe_dump(cfg))
     out = tmp_path / "run"
     argv = ["--config", str(tmp_path / "exp.yaml"), "--out", str(out), "--quiet"]
@@ -508,6 +508,11 @@ def test_experiment_trains_keeps_the_best_and_reports(tmp_path):
     assert ("tested with the best of its checkpoints saved every 5 steps, scored by a training-time evaluation on 2 episodes "
             "(seeds 5000–5001)") in report
     assert "Test: 3 fixed instances (seeds 1000–1002), horizon 30 steps" in report
+    assert "Evaluated with, per algorithm, bc: num_envs 2." in report
+    saved = yaml.safe_load((out / "experiment.yaml").read_text())
+    assert saved.pop("algo_eval") == {"bc": {"num_envs": 2}}
+    (out / "experiment.yaml").write_text(yaml.safe_dump(saved))  # as saved before algo_eval existed: resumes
+    assert run_experiment.main(argv + ["--set", "algo_eval={}"]) == 0
 
 
 def test_experiment_protocol_refuses_leaks_and_ambiguous_rules(tmp_path):

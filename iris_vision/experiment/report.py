@@ -241,6 +241,14 @@ def selection_rule(cfg: dict) -> str:
             f"{n} episodes (seeds {first}–{first + n - 1})")
 
 
+def algo_settings(cfg: dict) -> str:
+    """The experiment's per-algorithm evaluation settings (algo_eval) as a sentence, e.g. ` Evaluated with
+    iris: goal_samples 10.`; empty when it has none."""
+    parts = [f"{algo}: " + ", ".join(f"{k} {v}" for k, v in section.items())
+             for algo, section in (cfg.get("algo_eval") or {}).items() if section]
+    return f" Evaluated with, per algorithm, {'; '.join(parts)}." if parts else ""
+
+
 def selected_steps(runs: list[Run], subset: str, algos: list[str]) -> str:
     """Which step each seed's tested checkpoint came from, e.g. `iris: 20, 10 (seeds 0, 1)`."""
     parts = []
@@ -281,7 +289,8 @@ def make_report(run_dir: str | os.PathLike) -> Path:
              f"each run is tested with {selection_rule(cfg)}. "
              f"Test: {episodes} fixed instances (seeds {first}–{first + episodes - 1}), {horizon}; "
              "mean ± std (population) over seeds. "
-             "Task return: mean of 0.999^T / (1 − 0.999) for a success at step T, 0 for a failure.", "",
+             "Task return: mean of 0.999^T / (1 − 0.999) for a success at step T, 0 for a failure."
+             + algo_settings(cfg), "",
              f"## Table I ({SUBSET_NAMES.get(main, main)})", "", *table_one(runs, main, algos)]
     if dataset and Path(dataset).exists():
         with h5py.File(dataset, "r") as f:

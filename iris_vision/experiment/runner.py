@@ -15,6 +15,9 @@ The protocol, checked by load_experiment so that every row of a table is measure
     configs/eval.yaml's selection: and over the file itself respectively); an unknown key is refused.
   - Selection and test use one horizon: the horizons the two evaluations resolve to (train_eval over
     configs/eval.yaml's selection:, final_eval; unset, the task's horizon there) must agree.
+  - algo_eval: {algo: overrides} holds an algorithm's own acting settings, over train_eval and final_eval
+    alike (IRIS's goal_samples, which other algorithms refuse); the instances and the horizon stay the
+    experiment's (PROTOCOL_FIELDS are refused there), one for every row of its table.
 
     RUN/experiment.yaml                            the experiment config, as run
     RUN/<subset>/<algo>/seed_<s>/                  a training run (scripts/train_iris.py's layout)
@@ -58,10 +61,11 @@ TRAIN_EVAL_SEED = selection_config().seed
 SELECT_RULES = ("final", "best")
 ERRORS_DIR = "final_errors"  # RUN/<subset>/<algo>/seed_<s>/final_errors/: a final evaluation that had errors
 EVAL_SECTIONS = ("train_eval", "final_eval")  # overrides of evaluation settings, checked against EvalConfig
+PROTOCOL_FIELDS = ("episodes", "seed", "horizon")  # evaluation settings algo_eval may not change per algorithm
 # train_eval holds the seed, although selection_config supplies it, so that RUN/experiment.yaml records
 # which instances selected the checkpoints (the report states them).
 DEFAULTS = {"obs": "low_dim", "landmark_ckpt": None, "train_config": [], "train_overrides": [], "eval_every": 0,
-            "select": "final", "train_eval": {"seed": TRAIN_EVAL_SEED}, "final_eval": {}}
+            "select": "final", "train_eval": {"seed": TRAIN_EVAL_SEED}, "final_eval": {}, "algo_eval": {}}
 
 
 def load_experiment(path: str | os.PathLike, overrides: list[str] = ()) -> dict:
@@ -80,6 +84,7 @@ def load_experiment(path: str | os.PathLike, overrides: list[str] = ()) -> dict:
     cfg["train_eval"].setdefault("seed", TRAIN_EVAL_SEED)
     check_protocol(cfg, path)
     check_runs(cfg, path)
+    check_algo_eval(cfg, path)
     return cfg
 
 
@@ -96,6 +101,24 @@ def check_runs(cfg: dict, path: str | os.PathLike = "experiment") -> None:
         check_algo(algo, f"{path}: 'algos'")
     if cfg["obs"] not in OBS_MODES:
         raise ValueError(f"{path}: 'obs': unknown observation mode {cfg['obs']!r}; fix: choose one of {', '.join(OBS_MODES)}")
+
+
+def check_algo_eval(cfg: dict, path: str | os.PathLike = "experiment") -> None:
+    """Refuse algo_eval settings for an algorithm the experiment does not run, or ones that would test one
+    algorithm on other instances or another horizon than the rest; an empty section reads as {}."""
+    sections = cfg["algo_eval"]
+    if not isinstance(sections, dict):
+        raise ValueError(f"{path}: 'algo_eval': {sections!r} is not a mapping of algorithm to evaluation settings; "
+                         "fix: write e.g. algo_eval: {iris: {goal_samples: 10}}")
+    for algo, section in sections.items():
+        if algo not in cfg["algos"]:
+            raise ValueError(f"{path}: algo_eval: {algo!r} is not one of the experiment's algos {cfg['algos']}; "
+                             "fix: add it to algos, or remove its section")
+        sections[algo] = check_settings(section, f"{path}: algo_eval.{algo}")
+        fixed = [k for k in PROTOCOL_FIELDS if k in sections[algo]]
+        if fixed:
+            raise ValueError(f"{path}: algo_eval.{algo}: {fixed[0]!r} is the protocol's, the same for every algorithm "
+                             "of a table; fix: set it in train_eval / final_eval")
 
 
 def check_protocol(cfg: dict, path: str | os.PathLike = "experiment") -> None:
@@ -160,14 +183,18 @@ def checkpoint_step(path: Path) -> int | None:
     return None if step is None else int(step)
 
 
-def train_eval_config(cfg: dict, **fixed) -> EvalConfig:
-    """The training-time evaluation's settings: configs/eval.yaml's selection, then train_eval."""
-    return selection_config(("train_eval", cfg["train_eval"]), **fixed)
+def train_eval_config(cfg: dict, algo: str | None = None, **fixed) -> EvalConfig:
+    """The training-time evaluation's settings: configs/eval.yaml's selection, then train_eval, then algo's algo_eval."""
+    return selection_config(("train_eval", cfg["train_eval"]), *_algo_layer(cfg, algo), **fixed)
 
 
-def final_eval_config(cfg: dict, **fixed) -> EvalConfig:
-    """The test's settings: configs/eval.yaml, then final_eval."""
-    return eval_config(("final_eval", cfg["final_eval"]), **fixed)
+def final_eval_config(cfg: dict, algo: str | None = None, **fixed) -> EvalConfig:
+    """The test's settings: configs/eval.yaml, then final_eval, then algo's algo_eval."""
+    return eval_config(("final_eval", cfg["final_eval"]), *_algo_layer(cfg, algo), **fixed)
+
+
+def _algo_layer(cfg: dict, algo: str | None) -> list[tuple[str, dict | None]]:
+    return [(f"algo_eval.{algo}", cfg["algo_eval"].get(algo))] if algo else []
 
 
 def run_one(cfg: dict, subset: str | None, algo: str, seed: int, run_dir: Path, progress: bool = True) -> dict:
@@ -183,13 +210,13 @@ def run_one(cfg: dict, subset: str | None, algo: str, seed: int, run_dir: Path, 
                      "data.filter_key=" + ("null" if subset in (None, "none", "all") else subset)]
         train_cfg = load_config(algo, cfg["train_config"], overrides)
         resume = (run_dir / "checkpoints" / "last.ckpt").exists()  # train() restarts a start that saved no checkpoint
-        scorer = (checkpoint_evaluator(train_eval_config(cfg, progress=False, obs=cfg["obs"]))
+        scorer = (checkpoint_evaluator(train_eval_config(cfg, algo, progress=False, obs=cfg["obs"]))
                   if cfg["eval_every"] else None)
         train(train_cfg, cfg["dataset"], run_dir, obs_mode=cfg["obs"], landmark_ckpt=cfg["landmark_ckpt"], resume=resume,
               evaluate=scorer, progress=progress)
     ckpt = selected_checkpoint(cfg, run_dir)
     # obs: a run directory's checkpoint from another observation mode is an error, not a silently mixed table
-    ev = evaluate(str(ckpt), final_eval_config(cfg, out=str(final), progress=progress, obs=cfg["obs"]))
+    ev = evaluate(str(ckpt), final_eval_config(cfg, algo, out=str(final), progress=progress, obs=cfg["obs"]))
     _refuse_errors(ev, run_dir, ckpt)
     write_outputs(ev, final, {"checkpoint": str(ckpt), "select": cfg["select"], "checkpoint_step": checkpoint_step(ckpt),
                               "algo": algo, "seed": seed, "subset": subset_dir(subset), "horizon": ev.horizon})
@@ -221,7 +248,7 @@ def run_experiment(cfg: dict, out: str | os.PathLike, progress: bool = True) -> 
     out = Path(out)
     saved = out / "experiment.yaml"
     if saved.exists():
-        before = yaml.safe_load(saved.read_text())
+        before = merge(DEFAULTS, yaml.safe_load(saved.read_text()))  # a key added to DEFAULTS since it was saved
         if before != cfg:
             changed = sorted(k for k in set(before) | set(cfg) if before.get(k) != cfg.get(k))
             raise ValueError(f"{out}: holds an experiment with other settings ({changed}); fix: choose another --out, "

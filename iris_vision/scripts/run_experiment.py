@@ -6,6 +6,7 @@ full set of fixed instances; then write the report.
 
     python scripts/run_experiment.py --config configs/experiments/graph_reach.yaml [--out RUN_DIR]
         [--set key=value ...]        e.g. --set seeds=[0] --set final_eval.episodes=20
+                                     --set "algo_eval={iris: {goal_samples: 10}}" (one algorithm's own)
 
 RUN_DIR defaults to runs/experiments/<name>. Rerun the same command to resume: finished runs are
 skipped, interrupted trainings resume from their last checkpoint. RUN_DIR/report.md at the end
