@@ -377,6 +377,9 @@ def test_outputs_are_never_overwritten_shared_or_left_half_written(random_lift_f
     # A disk that takes no more (here a file-size limit; a full disk is checked alike): one line, no
     # crash, and no .partial or temporary file left. In a process of its own, so the limit binds only
     # there; 300 kB leaves room for MuJoCo's own temporary model file, not for a demo's frames.
+    # The simplified-mesh cache is filled first, as any earlier render on the machine would have: on a fresh
+    # one the limit would otherwise stop its first mesh file, not the output this checks.
+    assert render_images.main([*render, "--out", str(tmp_path / "warm.hdf5")]) == 0
     limited = tmp_path / "limited.hdf5"
     result = subprocess.run([sys.executable, str(ROOT / "scripts" / "render_images.py"), *render, "--out", str(limited)],
                             capture_output=True, text=True, timeout=300, env={**os.environ, "OMP_NUM_THREADS": "1"},
