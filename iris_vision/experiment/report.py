@@ -242,8 +242,8 @@ def selection_rule(cfg: dict) -> str:
 
 
 def algo_settings(cfg: dict) -> str:
-    """The experiment's per-algorithm evaluation settings (algo_eval) as a sentence, e.g. ` Evaluated with
-    iris: goal_samples 10.`; empty when it has none."""
+    """The experiment's per-algorithm evaluation settings (algo_eval) as a sentence, e.g. ` Evaluated with, per
+    algorithm, iris: goal_samples 10.`; empty when it has none."""
     parts = [f"{algo}: " + ", ".join(f"{k} {v}" for k, v in section.items())
              for algo, section in (cfg.get("algo_eval") or {}).items() if section]
     return f" Evaluated with, per algorithm, {'; '.join(parts)}." if parts else ""
