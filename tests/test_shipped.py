@@ -87,7 +87,7 @@ def test_shipped_encoders_and_image_policies_render_the_frames_they_were_trained
                                              (LANDMARKS_ONLY_POLICY, "image")],
                          ids=["can_image_proprio", "can_image", "lift_image"])
 def test_shipped_policies_that_fail_most_instances_act_from_live_frames(policy, obs):
-    """Can from landmarks + proprioception (44 %) or alone (2 %) and Lift from landmarks alone (32 %) fail most
+    """Can from landmarks + proprioception (44 %) or alone (14 %) and Lift from landmarks alone (32 %) fail most
     instances (docs/results.md, Table I): each must load, with its embedded encoder, and act from live-rendered frames."""
     cfg = EvalConfig(episodes=1, seed=1000, horizon=5, workers=0, num_envs=1, obs=obs, progress=False)
     ev = evaluate(str(policy), cfg)
