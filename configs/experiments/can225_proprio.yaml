@@ -2,9 +2,9 @@
 # 225 scripted demos (the paper's Can size), 108,000 steps, 3 seeds, final checkpoint, IRIS proposing
 # 10 goals per re-plan (M, chosen on the selection seeds). The same settings as the row's seeds, which
 # ran one command each; about 95 min per IRIS seed and 60 per BC-RNN seed on the 2-core CPU.
-#   python scripts/collect_demos.py --task can --num-demos 225 --workers 2 --out data/can225.hdf5                  # 12-15 min
-#   python scripts/render_images.py --dataset data/can225.hdf5 --out data/can225_framed.hdf5 --landmark-ckpt results/landmarks/can.ckpt --workers 2   # 33-44 min
-#   python scripts/encode_landmarks.py --ckpt results/landmarks/can.ckpt --dataset data/can225_framed.hdf5 --out data/can225_framed_landmarks.hdf5   # 9-12 min
+#   python scripts/collect_demos.py --task can --num-demos 225 --workers 2 --out data/can225.hdf5                  # 8-15 min
+#   python scripts/render_images.py --dataset data/can225.hdf5 --out data/can225_framed.hdf5 --landmark-ckpt results/landmarks/can.ckpt --workers 2   # 28-44 min
+#   python scripts/encode_landmarks.py --ckpt results/landmarks/can.ckpt --dataset data/can225_framed.hdf5 --out data/can225_framed_landmarks.hdf5   # 7-12 min
 #   python scripts/run_experiment.py --config configs/experiments/can225_proprio.yaml
 name: can225_proprio
 dataset: data/can225_framed_landmarks.hdf5
