@@ -49,7 +49,7 @@ class EvalCallback(L.Callback):
         if step == 0 or step % self.every:
             return
         path = self.dir / f"step_{step}.ckpt"
-        trainer.save_checkpoint(path)  # every rank (it waits for all), rank 0 writes
+        trainer.save_checkpoint(path, weights_only=False)  # every rank (it waits for all), rank 0 writes
         if not trainer.is_global_zero:  # under DDP rank 0 alone evaluates; the others wait at the next step's gradients
             return
         scores = {k: float(v) for k, v in self.evaluate(str(path)).items()}
