@@ -105,8 +105,11 @@ def test_algo_eval_sets_one_algorithms_acting_settings_and_nothing_of_the_protoc
     assert final_eval_config(cfg, "iris").episodes == final_eval_config(cfg, "bc_rnn").episodes == 50
     assert cfg["algo_eval"]["bc_rnn"] == {}  # an empty section
     assert load_experiment(path, ["algo_eval={iris: {goal_samples: 5}}"])["algo_eval"] == {"iris": {"goal_samples": 5}}
+    one = load_experiment(path, ["algos=[bc_rnn]"])  # one model of the table's config: IRIS's section unused
+    assert final_eval_config(one, "bc_rnn").goal_samples is None and one["algos"] == ["bc_rnn"]
 
-    for section, message in [({"bc": {"goal_samples": 10}}, r"algo_eval: 'bc' is not one of the experiment's algos"),
+    for section, message in [({"bc_rn": {"num_envs": 2}}, r"algo_eval: unknown algorithm 'bc_rn'"),
+                             ({"bc": {"goal_sample": 10}}, r"algo_eval.bc: unknown evaluation setting 'goal_sample'"),
                              ({"iris": {"horizon": 400}}, r"algo_eval.iris: 'horizon' is the protocol's, the same for every"),
                              ({"iris": {"goal_sample": 10}}, r"algo_eval.iris: unknown evaluation setting 'goal_sample'"),
                              ([{"iris": {}}], r"'algo_eval': .* is not a mapping of algorithm to evaluation settings")]:

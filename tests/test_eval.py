@@ -577,7 +577,8 @@ def test_report_on_a_synthetic_run_directory(tmp_path):
     (tmp_path / "run").mkdir()
     (tmp_path / "run" / "experiment.yaml").write_text(yaml.safe_dump(
         {"name": "synthetic", "dataset": str(data), "algos": ["iris", "bc"], "seeds": [0, 1], "subsets": ["train", "best_10"],
-         "eval_every": 10, "select": "best", "train_eval": {"episodes": 2, "seed": 5000}, "final_eval": {"episodes": 4}}))
+         "eval_every": 10, "select": "best", "train_eval": {"episodes": 2, "seed": 5000}, "final_eval": {"episodes": 4},
+         "algo_eval": {"iris": {"goal_samples": 10}, "bcq": {"num_envs": 2}}}))  # bcq's: a table's other model, not run
     root = tmp_path / "run"
     _fake_run(root, "train", "iris", 0, [1, 1, 1, 0], [100, 200, 300, 9], curve=[(10, 25.0), (20, 75.0)], step=20)
     _fake_run(root, "train", "iris", 1, [1, 1, 0, 0], [100, 300, 9, 9], curve=[(10, 50.0), (20, 50.0)], step=10)
@@ -600,6 +601,7 @@ def test_report_on_a_synthetic_run_directory(tmp_path):
             "scored by a training-time evaluation on 2 episodes (seeds 5000–5001). Test: 4 fixed instances (seeds 1000–1003), "
             "horizon 400 steps") in report
     assert "Tested checkpoints (gradient step per seed): iris: 20, 10 (seeds 0, 1); bc: 20 (seed 0)." in report
+    assert "Evaluated with, per algorithm, iris: goal_samples 10." in report  # of the algorithms run only
     assert "![dataset size](dataset_size.png)" in report
     for png in ("learning_curves.png", "graph_reach_paths.png", "dataset_size.png"):
         assert (root / png).stat().st_size > 10_000

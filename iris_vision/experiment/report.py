@@ -243,9 +243,9 @@ def selection_rule(cfg: dict) -> str:
 
 def algo_settings(cfg: dict) -> str:
     """The experiment's per-algorithm evaluation settings (algo_eval) as a sentence, e.g. ` Evaluated with, per
-    algorithm, iris: goal_samples 10.`; empty when it has none."""
+    algorithm, iris: goal_samples 10.`, for the algorithms it ran; empty when they have none."""
     parts = [f"{algo}: " + ", ".join(f"{k} {v}" for k, v in section.items())
-             for algo, section in (cfg.get("algo_eval") or {}).items() if section]
+             for algo, section in (cfg.get("algo_eval") or {}).items() if section and algo in cfg.get("algos", [])]
     return f" Evaluated with, per algorithm, {'; '.join(parts)}." if parts else ""
 
 

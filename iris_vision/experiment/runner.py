@@ -17,7 +17,9 @@ The protocol, checked by load_experiment so that every row of a table is measure
     configs/eval.yaml's selection:, final_eval; unset, the task's horizon there) must agree.
   - algo_eval: {algo: overrides} holds an algorithm's own acting settings, over train_eval and final_eval
     alike (IRIS's goal_samples, which other algorithms refuse); the instances and the horizon stay the
-    experiment's (PROTOCOL_FIELDS are refused there), one for every row of its table.
+    experiment's (PROTOCOL_FIELDS are refused there), one for every row of its table. A section for a
+    registered algorithm outside `algos` stays unused, so that `--set algos=[bc_rnn]` runs one model of
+    a table's config as the whole config would.
 
     RUN/experiment.yaml                            the experiment config, as run
     RUN/<subset>/<algo>/seed_<s>/                  a training run (scripts/train_iris.py's layout)
@@ -104,16 +106,16 @@ def check_runs(cfg: dict, path: str | os.PathLike = "experiment") -> None:
 
 
 def check_algo_eval(cfg: dict, path: str | os.PathLike = "experiment") -> None:
-    """Refuse algo_eval settings for an algorithm the experiment does not run, or ones that would test one
-    algorithm on other instances or another horizon than the rest; an empty section reads as {}."""
+    """Refuse algo_eval settings for an unknown algorithm, or ones that would test one algorithm on other
+    instances or another horizon than the rest; an empty section reads as {}."""
+    from iris_vision.algos import check_algo
+
     sections = cfg["algo_eval"]
     if not isinstance(sections, dict):
         raise ValueError(f"{path}: 'algo_eval': {sections!r} is not a mapping of algorithm to evaluation settings; "
                          "fix: write e.g. algo_eval: {iris: {goal_samples: 10}}")
     for algo, section in sections.items():
-        if algo not in cfg["algos"]:
-            raise ValueError(f"{path}: algo_eval: {algo!r} is not one of the experiment's algos {cfg['algos']}; "
-                             "fix: add it to algos, or remove its section")
+        check_algo(algo, f"{path}: algo_eval")
         sections[algo] = check_settings(section, f"{path}: algo_eval.{algo}")
         fixed = [k for k in PROTOCOL_FIELDS if k in sections[algo]]
         if fixed:
