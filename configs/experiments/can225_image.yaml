@@ -1,8 +1,9 @@
 # Table I's Can row from landmarks alone (`image`, the paper's Can-Image setting; docs/results.md,
 # Table I: Can): IRIS, IRIS-no-Q and BC-RNN on the 225-demo file and 108,000 steps of
 # can225_proprio.yaml, 3 seeds, final checkpoint, IRIS proposing 10 goals per re-plan (M, chosen on
-# the selection seeds for image_proprio). About 45-55 min of training and 10-17 of test a seed on the
-# 2-core CPU. The data files are can225_proprio.yaml's (its header has the three commands).
+# the selection seeds for image_proprio). Training a seed on the 2-core Zen 5 CPU (bf16): IRIS 42-53
+# min, IRIS-no-Q about 21, BC-RNN 15-16; test 9-12 min. The data files are can225_proprio.yaml's (its
+# header has the three commands).
 #   python scripts/run_experiment.py --config configs/experiments/can225_image.yaml
 name: can225_image
 dataset: data/can225_framed_landmarks.hdf5
