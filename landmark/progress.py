@@ -60,14 +60,18 @@ def _line_progress() -> type:
     from lightning.pytorch.callbacks.progress.progress_bar import ProgressBar
 
     class LineProgress(ProgressBar):
-        """One line to stderr every `interval_s` while training, and one at the end: step, rate, metrics."""
+        """One line to stderr every `interval_s` while training, and one at the end: step, rate, metrics.
+
+        A line's rate is over the steps since the line before, and the time left is read from it, so a
+        pause (a SIGSTOP, another job) shows in the next line and is gone from the one after; the final
+        line gives the whole run's rate."""
 
         def __init__(self, interval_s: float = NON_TTY_INTERVAL_S):
             super().__init__()
             self.interval_s = interval_s
             self.enabled = True
             self._start = self._last = 0.0
-            self._first_step = 0
+            self._first_step = self._last_step = 0
 
         def disable(self) -> None:
             self.enabled = False
@@ -77,23 +81,30 @@ def _line_progress() -> type:
 
         def on_train_start(self, trainer, pl_module) -> None:
             self._start = self._last = time.monotonic()
-            self._first_step = trainer.global_step
+            self._first_step = self._last_step = trainer.global_step
 
         def on_train_batch_end(self, trainer, pl_module, outputs, batch, batch_idx: int) -> None:
             if self.enabled and time.monotonic() - self._last >= self.interval_s:
-                self._line(trainer, pl_module)
+                self._line(trainer, pl_module, final=False)
 
         def on_train_end(self, trainer, pl_module) -> None:
             if self.enabled:
-                self._line(trainer, pl_module)
+                self._line(trainer, pl_module, final=True)
 
-        def _line(self, trainer, pl_module) -> None:
-            self._last = now = time.monotonic()
-            steps = trainer.global_step
-            rate = (steps - self._first_step) / max(now - self._start, 1e-9)
-            total = f"/{trainer.max_steps}" if trainer.max_steps and trainer.max_steps > 0 else ""
+        def _line(self, trainer, pl_module, final: bool) -> None:
+            now, steps = time.monotonic(), trainer.global_step
+            has_total = bool(trainer.max_steps and trainer.max_steps > 0)
+            if final:
+                rate = (steps - self._first_step) / max(now - self._start, 1e-9)
+                pace = f"{rate:.1f} steps/s over the run"
+            else:
+                rate = (steps - self._last_step) / max(now - self._last, 1e-9)
+                left = f", {(trainer.max_steps - steps) / rate / 60:.1f} min left" if has_total and rate > 0 else ""
+                pace = f"{rate:.1f} steps/s{left}"
+            self._last, self._last_step = now, steps
+            total = f"/{trainer.max_steps}" if has_total else ""
             metrics = " ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}"
                                for k, v in self.get_metrics(trainer, pl_module).items() if k != "v_num")
-            print(f"train step {steps}{total} ({rate:.1f} steps/s) {metrics}".rstrip(), file=sys.stderr, flush=True)
+            print(f"train step {steps}{total} ({pace}) {metrics}".rstrip(), file=sys.stderr, flush=True)
 
     return LineProgress

@@ -212,6 +212,30 @@ def test_progress_off_a_terminal_is_a_few_lines(lines, tmp_path, capsys):
     assert "train step 10/10" in err and "\r" not in err
 
 
+def test_progress_line_rate_is_since_the_line_before(monkeypatch, capsys):
+    """A pause (SIGSTOP, another job) slows the next line's rate and time left, not every later one;
+    the final line gives the whole run's rate."""
+    import types
+
+    from landmark import progress
+
+    clock = [0.0]
+    monkeypatch.setattr(progress.time, "monotonic", lambda: clock[0])
+    bar = progress._line_progress()(interval_s=10.0)
+    bar.get_metrics = lambda trainer, pl_module: {}
+    trainer = types.SimpleNamespace(global_step=0, max_steps=1000)
+    bar.on_train_start(trainer, None)
+    for step, t in [(100, 10.0), (150, 15.0), (200, 60.0), (300, 70.0)]:  # the line at 150 is due at 20 s
+        trainer.global_step, clock[0] = step, t
+        bar.on_train_batch_end(trainer, None, None, None, 0)
+    bar.on_train_end(trainer, None)
+    lines = capsys.readouterr().err.splitlines()
+    assert lines == ["train step 100/1000 (10.0 steps/s, 1.5 min left)",
+                     "train step 200/1000 (2.0 steps/s, 6.7 min left)",
+                     "train step 300/1000 (10.0 steps/s, 1.2 min left)",
+                     "train step 300/1000 (4.3 steps/s over the run)"]
+
+
 def test_num_threads_null_is_torch_s_default_shared_out_under_cpu_ddp():
     import torch
 
